@@ -1,0 +1,666 @@
+"""Spec text -> :class:`~pss_spec.model.Spec`: structure, names, types, units.
+
+All problems found are collected and raised together as one :class:`SpecError`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from collections.abc import Callable
+from fractions import Fraction
+from pathlib import Path
+from typing import Any
+
+from .errors import Diagnostic, SpecError, SpecTypeError, suggest
+from .expr import BOOL, MODE, Const, Expr, Type
+from .model import (
+    Apply,
+    Assign,
+    Derived,
+    FailSafe,
+    Guard,
+    If,
+    Input,
+    Loc,
+    OpState,
+    Output,
+    Parameter,
+    Property,
+    Rule,
+    Spec,
+    Stmt,
+    Variable,
+)
+from .parser import Source, parse_expr
+from .resolve import Scope, Symbol, convert, resolve_expr
+from .units import DIMENSIONLESS, TICK, Unit, UnitParseError, parse_unit
+from .yamltree import YNode, parse_yaml
+
+__all__ = ["FORMAT_VERSION", "load"]
+
+FORMAT_VERSION = 1
+
+TOP_KEYS = {
+    "pss": True, "name": True, "version": True, "tick": True, "description": False,
+    "parameters": True, "inputs": True, "derived": False, "variables": False,
+    "commands": True, "states": True, "default_state": True, "guards": False,
+    "outputs": True, "rules": True, "failsafe": True, "properties": False,
+}
+RESERVED = {"mode", "if", "then", "else", "and", "or", "not", "implies", "true", "false",
+            "apply", "set", "pre", "input", "abs", "min", "max", "sqrt", "sin", "cos"}
+PROPERTY_KINDS = ("invariant", "response", "reachable")
+EXPECTS = ("", "proved", "refuted", "reachable", "unreachable")
+
+
+class _Builder:
+    def __init__(self, text: str, file: str) -> None:
+        self.text = text
+        self.file = file
+        self.diags: list[Diagnostic] = []
+        self.names: dict[str, tuple[str, int]] = {}  # global namespace: name -> (section, line)
+
+    # ---- diagnostics -------------------------------------------------------------------
+    def err(self, node: YNode | None, code: str, msg: str, hint: str = "", at: tuple[int, int] | None = None) -> None:
+        line, col = at if at else ((node.line, node.col) if node else (1, 1))
+        self.diags.append(Diagnostic(self.file, line, col, code, msg, hint=hint))
+
+    def loc(self, node: YNode) -> Loc:
+        return Loc(self.file, node.line, node.col)
+
+    # ---- structural helpers -------------------------------------------------------------
+    def mapping(self, node: YNode | None, what: str) -> dict[str, YNode]:
+        if node is None:
+            return {}
+        if not isinstance(node.value, dict):
+            self.err(node, "structure", f"{what} must be a mapping")
+            return {}
+        return node.value
+
+    def seq(self, node: YNode | None, what: str) -> list[YNode]:
+        if node is None:
+            return []
+        if not isinstance(node.value, list):
+            self.err(node, "structure", f"{what} must be a list")
+            return []
+        return node.value
+
+    def keys(self, node: YNode, allowed: dict[str, bool], what: str) -> dict[str, YNode] | None:
+        m = self.mapping(node, what)
+        if not isinstance(node.value, dict):
+            return None
+        for k, v in m.items():
+            if k not in allowed:
+                self.err(v, "unknown-key", f"unknown key '{k}' in {what}", suggest(k, allowed),
+                         at=(v.line, max(v.col - len(k) - 2, 1)) if v.line == node.line or True else None)
+        for k, req in allowed.items():
+            if req and k not in m:
+                self.err(node, "missing-key", f"{what} lacks required key '{k}'")
+        return m
+
+    def string(self, node: YNode | None, what: str, default: str = "") -> str:
+        if node is None:
+            return default
+        if isinstance(node.value, bool) or not isinstance(node.value, (str, int, float)):
+            self.err(node, "structure", f"{what} must be a string")
+            return default
+        return str(node.value)
+
+    def number(self, node: YNode | None, what: str) -> float | int | None:
+        if node is None:
+            return None
+        v = node.value
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.err(node, "type", f"{what} must be a number, not {type(v).__name__ if v is not None else 'null'}")
+            return None
+        if isinstance(v, float) and not math.isfinite(v):
+            self.err(node, "type", f"{what} must be finite")
+            return None
+        return v
+
+    def declare(self, name: str, section: str, node: YNode) -> bool:
+        if not name.isidentifier() or not name.isascii():
+            self.err(node, "name", f"'{name}' is not a valid name (letters, digits, '_')")
+            return False
+        if name in RESERVED:
+            self.err(node, "name", f"'{name}' is reserved")
+            return False
+        if name in self.names:
+            sec, line = self.names[name]
+            self.err(node, "duplicate-name", f"'{name}' is already declared in {sec} (line {line})")
+            return False
+        self.names[name] = (section, node.line)
+        return True
+
+    def unit(self, node: YNode | None, what: str) -> Unit:
+        if node is None:
+            return DIMENSIONLESS
+        text = self.string(node, what)
+        try:
+            return parse_unit(text)
+        except UnitParseError as exc:
+            self.err(node, "unit", f"{what}: {exc}")
+            return DIMENSIONLESS
+
+    def expr(self, node: YNode | None, scope: Scope) -> Expr | None:
+        if node is None:
+            return None
+        v = node.value
+        if isinstance(v, bool):
+            text = "true" if v else "false"
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            text = repr(v) if isinstance(v, float) else str(v)
+        elif isinstance(v, str):
+            text = v
+        else:
+            self.err(node, "structure", f"{scope.what} must be an expression string")
+            return None
+        src = Source(self.file, node.line, node.col + (1 if node.quoted else 0))
+        try:
+            parsed = parse_expr(text, src)
+        except SpecError as exc:
+            self.diags.extend(exc.diagnostics)
+            return None
+        return resolve_expr(parsed, scope, self.diags)
+
+    # ---- sections ----------------------------------------------------------------------
+    def build(self) -> Spec | None:
+        root = parse_yaml(self.text, self.file)
+        top = self.keys(root, TOP_KEYS, "the spec")
+        if top is None:
+            raise SpecTypeError(self.diags or [Diagnostic(self.file, root.line, root.col, "structure", "the spec must be a mapping")], self.text)
+        fmt = top.get("pss")
+        if fmt is not None and fmt.value != FORMAT_VERSION:
+            self.err(fmt, "format", f"unsupported spec format {fmt.value!r}; this loader reads format {FORMAT_VERSION}")
+        tick = self.tick(top.get("tick"))
+        params = self.parameters(top.get("parameters"))
+        inputs = self.inputs(top.get("inputs"))
+        base_syms: dict[str, Symbol] = {p.name: Symbol("param", p.type) for p in params}
+        base_syms.update({i.name: Symbol("input", i.type) for i in inputs})
+        derived = self.derived(top.get("derived"), base_syms)
+        base_syms.update({d.name: Symbol("derived", d.type) for d in derived})
+        variables = self.variables(top.get("variables"))
+        commands = self.commands(top.get("commands"), {i.name: i for i in inputs})
+        states = self.states(top.get("states"))
+        state_names = [s.name for s in states]
+        default = self.string(top.get("default_state"), "default_state")
+        if default and default not in state_names:
+            self.err(top.get("default_state"), "unknown-state", f"unknown state '{default}'", suggest(default, state_names))
+        rule_syms = dict(base_syms)
+        rule_syms.update({v.name: Symbol("var", v.type) for v in variables})
+        in_by = {i.name: i for i in inputs}
+        rule_syms.update({c: Symbol("channel", in_by[c].type) for c in commands if c in in_by})
+        guards = self.guards(top.get("guards"), rule_syms)
+        rule_syms.update({g.name: Symbol("guard", BOOL) for g in guards})
+        outputs = self.outputs(top.get("outputs"), rule_syms, commands, state_names)
+        rules = self.rules(top.get("rules"), rule_syms, {o.name for o in outputs})
+        failsafe = self.failsafe(top.get("failsafe"), base_syms, commands, {p.name for p in params})
+        props = self.properties(top.get("properties"), base_syms, variables, commands, in_by, state_names)
+        if self.diags:
+            return None
+        return Spec(
+            name=self.string(top.get("name"), "name"),
+            version=self.string(top.get("version"), "version"),
+            tick_s=tick,
+            file=self.file,
+            sha256=hashlib.sha256(self.text.encode("utf-8", "surrogatepass")).hexdigest(),
+            format=FORMAT_VERSION,
+            description=self.string(top.get("description"), "description"),
+            parameters=params,
+            inputs=inputs,
+            derived=derived,
+            variables=variables,
+            commands=commands,
+            states=states,
+            default_state=default,
+            guards=guards,
+            outputs=outputs,
+            rules=rules,
+            failsafe=failsafe,
+            properties=props,
+        )
+
+    def tick(self, node: YNode | None) -> Fraction:
+        if node is None:
+            return Fraction(1, 10)
+        text = self.string(node, "tick")
+        parts = text.split(None, 1)
+        try:
+            value = Fraction(parts[0])
+            unit = parse_unit(parts[1] if len(parts) > 1 else "")
+        except (ValueError, ZeroDivisionError, UnitParseError, IndexError):
+            self.err(node, "tick", f"tick must be a duration such as '0.1 s', not {text!r}")
+            return Fraction(1, 10)
+        if unit.dims != (0, 1, 0, 0) or value <= 0:
+            self.err(node, "tick", f"tick must be a positive duration in seconds, not {text!r}")
+            return Fraction(1, 10)
+        return value * unit.scale
+
+    def parameters(self, node: YNode | None) -> tuple[Parameter, ...]:
+        out = []
+        allowed = {"value": True, "unit": False, "type": False, "range": False, "description": False,
+                   "paper": False, "note": False}
+        for name, pn in self.mapping(node, "parameters").items():
+            m = self.keys(pn, allowed, f"parameter '{name}'")
+            if m is None or not self.declare(name, "parameters", pn):
+                continue
+            unit = self.unit(m.get("unit"), f"unit of '{name}'")
+            vnode = m.get("value")
+            declared = self.string(m.get("type"), "type", "")
+            if declared and declared not in ("real", "int", "bool"):
+                self.err(m.get("type"), "type", f"parameter type must be real, int or bool, not '{declared}'")
+            if vnode is not None and isinstance(vnode.value, bool):
+                value: Any = vnode.value
+                ty = BOOL
+            else:
+                value = self.number(vnode, f"value of '{name}'")
+                if value is None:
+                    continue
+                is_int = declared == "int" or unit.dims[3] != 0
+                if is_int:
+                    if not float(value).is_integer():
+                        self.err(vnode, "type", f"'{name}' is a tick count and must be a whole number, not {value}")
+                        continue
+                    if unit.dims[3] != 0 and value < 0:
+                        self.err(vnode, "range", f"'{name}' is a duration in ticks and cannot be negative")
+                        continue
+                    value = int(value)
+                    ty = Type("int", unit)
+                else:
+                    value = float(value)
+                    ty = Type("real", unit)
+            rng = self.range(m.get("range"), name)
+            if rng is not None and not isinstance(value, bool) and not (rng[0] <= value <= rng[1]):
+                self.err(vnode, "range", f"'{name}' = {value} lies outside its admissible range [{rng[0]}, {rng[1]}]")
+            out.append(Parameter(name, value, ty, self.string(m.get("description"), "description"), self.loc(pn),
+                                 rng, self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
+        return tuple(out)
+
+    def range(self, node: YNode | None, name: str) -> tuple[float, float] | None:
+        if node is None:
+            return None
+        items = self.seq(node, f"range of '{name}'")
+        if len(items) != 2:
+            self.err(node, "range", f"range of '{name}' must be [low, high]")
+            return None
+        lo, hi = self.number(items[0], "range low"), self.number(items[1], "range high")
+        if lo is None or hi is None:
+            return None
+        if lo > hi:
+            self.err(node, "range", f"range of '{name}' is empty: {lo} > {hi}")
+            return None
+        return (float(lo), float(hi))
+
+    def inputs(self, node: YNode | None) -> tuple[Input, ...]:
+        out = []
+        allowed = {"type": True, "unit": False, "range": False, "description": False}
+        for name, n in self.mapping(node, "inputs").items():
+            m = self.keys(n, allowed, f"input '{name}'")
+            if m is None or not self.declare(name, "inputs", n):
+                continue
+            base = self.string(m.get("type"), "type", "real")
+            if base not in ("real", "int", "bool"):
+                self.err(m.get("type"), "type", f"input type must be real, int or bool, not '{base}'",
+                         suggest(base, ["real", "int", "bool"]))
+                continue
+            unit = self.unit(m.get("unit"), f"unit of '{name}'")
+            rng = self.range(m.get("range"), name)
+            if base != "bool" and rng is None:
+                self.err(n, "range", f"numeric input '{name}' needs a physical range [low, high]")
+            out.append(Input(name, Type(base, unit), self.string(m.get("description"), "description"),  # type: ignore[arg-type]
+                             self.loc(n), rng))
+        return tuple(out)
+
+    def derived(self, node: YNode | None, syms: dict[str, Symbol]) -> tuple[Derived, ...]:
+        out = []
+        allowed = {"expr": True, "unit": False, "type": False, "description": False, "note": False}
+        local = dict(syms)
+        for name, n in self.mapping(node, "derived").items():
+            m = self.keys(n, allowed, f"derived signal '{name}'")
+            if m is None or not self.declare(name, "derived", n):
+                continue
+            e = self.expr(m.get("expr"), Scope(self.file, local, what=f"derived signal '{name}'"))
+            if e is None or e.ty is None:
+                continue
+            if "unit" in m:
+                unit = self.unit(m.get("unit"), f"unit of '{name}'")
+                if not e.ty.numeric or not e.ty.unit.same_dimension(unit):
+                    self.err(m.get("expr"), "unit", f"'{name}' is declared in {unit} but its expression is {e.ty}")
+                    continue
+                e = convert(e, e.ty.unit, unit)
+            assert e.ty is not None
+            out.append(Derived(name, e.ty, e, self.string(m.get("description"), "description"), self.loc(n),
+                               self.string(m.get("note"), "note")))
+            local[name] = Symbol("derived", e.ty)
+        return tuple(out)
+
+    def variables(self, node: YNode | None) -> tuple[Variable, ...]:
+        out = []
+        allowed = {"type": True, "init": False, "unit": False, "description": False}
+        for name, n in self.mapping(node, "variables").items():
+            m = self.keys(n, allowed, f"variable '{name}'")
+            if m is None or not self.declare(name, "variables", n):
+                continue
+            kind = self.string(m.get("type"), "type", "")
+            init_node = m.get("init")
+            if kind == "counter":
+                ty = Type("int", TICK)
+                init: Any = 0 if init_node is None else self.number(init_node, "init")
+                if init is None or not float(init).is_integer() or init < 0:
+                    self.err(init_node, "type", f"counter '{name}' starts at a whole number of ticks >= 0")
+                    continue
+                init = int(init)
+            elif kind == "flag":
+                ty = BOOL
+                init = False if init_node is None else init_node.value
+                if not isinstance(init, bool):
+                    self.err(init_node, "type", f"flag '{name}' starts true or false")
+                    continue
+            elif kind == "value":
+                ty = Type("real", self.unit(m.get("unit"), f"unit of '{name}'"))
+                init = 0.0 if init_node is None else self.number(init_node, "init")
+                if init is None:
+                    continue
+                init = float(init)
+            else:
+                self.err(m.get("type") or n, "type", f"variable type must be counter, flag or value, not '{kind}'",
+                         suggest(kind, ["counter", "flag", "value"]))
+                continue
+            out.append(Variable(name, kind, ty, init, self.string(m.get("description"), "description"), self.loc(n)))
+        return tuple(out)
+
+    def commands(self, node: YNode | None, inputs: dict[str, Input]) -> tuple[str, ...]:
+        out = []
+        for n in self.seq(node, "commands"):
+            name = self.string(n, "command")
+            if name not in inputs:
+                self.err(n, "unknown-name", f"command channel '{name}' must name an input (the nominal command)",
+                         suggest(name, inputs))
+                continue
+            if name in out:
+                self.err(n, "duplicate-name", f"command channel '{name}' listed twice")
+                continue
+            out.append(name)
+        return tuple(out)
+
+    def states(self, node: YNode | None) -> tuple[OpState, ...]:
+        out = []
+        for name, n in self.mapping(node, "states").items():
+            m = self.keys(n, {"title": True, "description": False}, f"state '{name}'")
+            if m is None or not self.declare(name, "states", n):
+                continue
+            out.append(OpState(name, self.string(m.get("title"), "title"), self.string(m.get("description"), "description"),
+                               self.loc(n)))
+        if not out and node is not None:
+            self.err(node, "structure", "a spec declares at least one operational state")
+        return tuple(out)
+
+    def guards(self, node: YNode | None, syms: dict[str, Symbol]) -> tuple[Guard, ...]:
+        out = []
+        local = dict(syms)
+        allowed = {"expr": True, "description": False, "paper": False, "note": False}
+        for name, n in self.mapping(node, "guards").items():
+            m = self.keys(n, allowed, f"guard '{name}'")
+            if m is None or not self.declare(name, "guards", n):
+                continue
+            e = self.expr(m.get("expr"), Scope(self.file, local, what=f"guard '{name}'"))
+            if e is None:
+                continue
+            if e.ty != BOOL:
+                self.err(m.get("expr"), "type", f"guard '{name}' must be a condition (bool), but it is {e.ty}")
+                continue
+            out.append(Guard(name, e, self.string(m.get("description"), "description"), self.loc(n),
+                             self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
+            local[name] = Symbol("guard", BOOL)  # later guards may use earlier ones
+        return tuple(out)
+
+    def assigns(self, node: YNode | None, syms: dict[str, Symbol], targets: Callable[[str], str | None],
+                what: str) -> tuple[Assign, ...]:
+        out = []
+        for target, vn in self.mapping(node, what).items():
+            kind = targets(target)
+            if kind is None:
+                cands = [k for k, s in syms.items() if s.kind in ("var", "channel")]
+                self.err(vn, "unknown-name", f"'{target}' cannot be assigned in {what}", suggest(target, cands))
+                continue
+            e = self.expr(vn, Scope(self.file, syms, what=f"{what} of '{target}'"))
+            if e is None:
+                continue
+            e = self.coerce(e, syms[target].type, vn, target)
+            if e is not None:
+                out.append(Assign(target, kind, e, self.loc(vn)))
+        return tuple(out)
+
+    def coerce(self, e: Expr, want: Type, node: YNode, target: str) -> Expr | None:
+        got = e.ty
+        assert got is not None
+        if want.base in ("bool", "mode"):
+            if got != want:
+                self.err(node, "type", f"'{target}' is {want} but the value is {got}")
+                return None
+            return e
+        if not got.numeric:
+            self.err(node, "type", f"'{target}' is {want} but the value is {got}")
+            return None
+        if want.base == "int" and got.base != "int":
+            self.err(node, "type", f"'{target}' is a whole number ({want}) but the value is {got}")
+            return None
+        bare_zero = isinstance(e, Const) and e.value == 0 and not e.unit
+        if not bare_zero and not got.unit.same_dimension(want.unit):
+            hint = f"write the number with its unit, e.g. '1 {want.unit}'" if got.unit.dimensionless else ""
+            self.err(node, "unit", f"'{target}' is in {want.unit} ({want.unit.describe()}) but the value is in "
+                                   f"{got.unit} ({got.unit.describe()})", hint)
+            return None
+        if bare_zero:
+            return Const(0 if want.base == "int" else 0.0, "0", line=e.line, col=e.col, ty=want)
+        if want.base == "real" and isinstance(e, Const) and isinstance(e.value, int):
+            e = Const(float(e.value), e.text, line=e.line, col=e.col, ty=Type("real", got.unit))
+        return convert(e, got.unit, want.unit) if got.unit != want.unit else e
+
+    def outputs(self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...],
+                states: list[str]) -> tuple[Output, ...]:
+        out = []
+        allowed = {"state": True, "set": False, "description": False, "paper": False, "note": False}
+        for name, n in self.mapping(node, "outputs").items():
+            m = self.keys(n, allowed, f"output '{name}'")
+            if m is None or not self.declare(name, "outputs", n):
+                continue
+            st = self.string(m.get("state"), "state")
+            if st not in states:
+                self.err(m.get("state"), "unknown-state", f"output '{name}' names unknown state '{st}'", suggest(st, states))
+            asg = self.assigns(m.get("set"), syms, lambda t: "channel" if t in commands else None, f"output '{name}'")
+            out.append(Output(name, st, asg, self.string(m.get("description"), "description"), self.loc(n),
+                              self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
+        return tuple(out)
+
+    def rules(self, node: YNode | None, syms: dict[str, Symbol], outputs: set[str]) -> tuple[Rule, ...]:
+        out = []
+        ids: set[str] = set()
+        allowed = {"id": True, "description": False, "note": False, "paper": False, "when": False, "do": True,
+                   "else": False}
+        for rn in self.seq(node, "rules"):
+            m = self.keys(rn, allowed, "rule")
+            if m is None:
+                continue
+            rid = self.string(m.get("id"), "id")
+            if rid in ids:
+                self.err(m.get("id"), "duplicate-name", f"rule id '{rid}' used twice")
+            ids.add(rid)
+            body = self.stmts(m.get("do"), syms, outputs, f"rule {rid}")
+            if "when" in m:
+                cond = self.condition(m.get("when"), syms, f"rule {rid}")
+                orelse = self.stmts(m.get("else"), syms, outputs, f"rule {rid}")
+                body = (If(((cond, body),), orelse, self.loc(m["when"])),) if cond is not None else ()
+            elif "else" in m:
+                self.err(m["else"], "structure", f"rule {rid} has 'else' without 'when'")
+            out.append(Rule(rid, body, self.string(m.get("description"), "description"), self.loc(rn),
+                            self.string(m.get("note"), "note"), self.string(m.get("paper"), "paper")))
+        return tuple(out)
+
+    def condition(self, node: YNode | None, syms: dict[str, Symbol], what: str) -> Expr | None:
+        e = self.expr(node, Scope(self.file, syms, what=f"condition of {what}"))
+        if e is not None and e.ty != BOOL:
+            self.err(node, "type", f"condition of {what} must be a bool, but it is {e.ty}")
+            return None
+        return e
+
+    def stmts(self, node: YNode | None, syms: dict[str, Symbol], outputs: set[str], what: str) -> tuple[Stmt, ...]:
+        out: list[Stmt] = []
+        for sn in self.seq(node, f"body of {what}"):
+            m = self.mapping(sn, f"statement in {what}")
+            if not m:
+                if isinstance(sn.value, dict):
+                    self.err(sn, "structure", f"empty statement in {what}")
+                continue
+            if "apply" in m:
+                self.keys(sn, {"apply": True}, "apply statement")
+                name = self.string(m["apply"], "apply")
+                if name not in outputs:
+                    self.err(m["apply"], "unknown-name", f"unknown output '{name}'", suggest(name, outputs))
+                    continue
+                out.append(Apply(name, self.loc(m["apply"])))
+            elif "set" in m:
+                self.keys(sn, {"set": True}, "set statement")
+
+                def target(t: str) -> str | None:
+                    s = syms.get(t)
+                    return s.kind if s is not None and s.kind in ("var", "channel") else None
+
+                out.extend(self.assigns(m["set"], syms, target, f"{what}"))
+            elif "if" in m:
+                self.keys(sn, {"if": True, "then": True, "elif": False, "else": False}, "if statement")
+                branches = []
+                cond = self.condition(m["if"], syms, what)
+                body = self.stmts(m.get("then"), syms, outputs, what)
+                if cond is not None:
+                    branches.append((cond, body))
+                for en in self.seq(m.get("elif"), "elif"):
+                    em = self.keys(en, {"if": True, "then": True}, "elif branch")
+                    if em is None or "if" not in em:
+                        continue
+                    c2 = self.condition(em["if"], syms, what)
+                    b2 = self.stmts(em.get("then"), syms, outputs, what)
+                    if c2 is not None:
+                        branches.append((c2, b2))
+                orelse = self.stmts(m.get("else"), syms, outputs, what)
+                if branches:
+                    out.append(If(tuple(branches), orelse, self.loc(m["if"])))
+            else:
+                k = next(iter(m))
+                self.err(sn, "structure", f"unknown statement '{k}' in {what}: use 'set', 'apply' or 'if'",
+                         suggest(k, ["set", "apply", "if"]))
+        return tuple(out)
+
+    def failsafe(self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...],
+                 params: set[str]) -> FailSafe:
+        m = self.keys(node, {"set": True, "description": False}, "failsafe") if node is not None else None
+        if m is None:
+            return FailSafe((), Loc(self.file, 1, 1))
+        consts = {k: s for k, s in syms.items() if s.kind == "param"}
+        consts.update({c: syms[c] for c in commands if c in syms})
+        asg = self.assigns(m.get("set"), {**consts}, lambda t: "channel" if t in commands else None, "failsafe")
+        # the fail-safe command must not depend on the (possibly invalid) inputs
+        for a in asg:
+            from .expr import Name, walk
+
+            for sub in walk(a.expr):
+                if isinstance(sub, Name) and sub.name not in params:
+                    self.err(None, "failsafe", f"the fail-safe value of '{a.target}' must be a constant, not use '{sub.name}'",
+                             at=(a.loc.line, a.loc.col))
+        missing = [c for c in commands if c not in {a.target for a in asg}]
+        if missing:
+            self.err(node, "failsafe", f"the fail-safe command must set every channel; missing: {', '.join(missing)}")
+        return FailSafe(asg, self.loc(node))  # type: ignore[arg-type]
+
+    def properties(self, node: YNode | None, base: dict[str, Symbol], variables: tuple[Variable, ...],
+                   commands: tuple[str, ...], inputs: dict[str, Input], states: list[str]) -> tuple[Property, ...]:
+        out = []
+        syms = dict(base)
+        syms.update({v.name: Symbol("var", v.type) for v in variables})
+        syms.update({c: Symbol("out", inputs[c].type) for c in commands if c in inputs})
+        syms["mode"] = Symbol("mode", MODE)
+        syms.update({s: Symbol("mode_const", MODE) for s in states})
+        pre = {v.name: Symbol("pre", v.type) for v in variables}
+        raw = {i.name: Symbol("raw", i.type) for i in inputs.values()}
+        allowed = {"id": True, "kind": True, "expr": True, "trigger": False, "within": False, "description": False,
+                   "expect": False}
+        ids: set[str] = set()
+        for pn in self.seq(node, "properties"):
+            m = self.keys(pn, allowed, "property")
+            if m is None:
+                continue
+            pid = self.string(m.get("id"), "id")
+            if pid in ids:
+                self.err(m.get("id"), "duplicate-name", f"property id '{pid}' used twice")
+            ids.add(pid)
+            kind = self.string(m.get("kind"), "kind")
+            if kind not in PROPERTY_KINDS:
+                self.err(m.get("kind"), "property", f"property kind must be one of {', '.join(PROPERTY_KINDS)}",
+                         suggest(kind, PROPERTY_KINDS))
+                continue
+            expect = self.string(m.get("expect"), "expect", "")
+            if expect not in EXPECTS:
+                self.err(m.get("expect"), "property", f"expect must be one of {', '.join(e for e in EXPECTS if e)}",
+                         suggest(expect, EXPECTS))
+            scope = Scope(self.file, syms, pre=pre, raw=raw, what=f"property {pid}")
+            e = self.expr(m.get("expr"), scope)
+            if e is not None and e.ty != BOOL:
+                self.err(m.get("expr"), "type", f"property {pid} must be a condition (bool), but it is {e.ty}")
+                e = None
+            trig = None
+            within = 0
+            if kind == "response":
+                trig = self.expr(m.get("trigger"), scope)
+                if m.get("trigger") is None:
+                    self.err(pn, "missing-key", f"response property {pid} needs 'trigger'")
+                w = m.get("within")
+                within_text = self.string(w, "within", "")
+                try:
+                    u = within_text.split(None, 1)
+                    within = int(u[0])
+                    if within < 0 or parse_unit(u[1] if len(u) > 1 else "ticks") != TICK:
+                        raise ValueError
+                except (ValueError, IndexError, UnitParseError):
+                    self.err(w or pn, "property", f"response property {pid} needs 'within: N ticks' (N >= 0)")
+            elif "trigger" in m or "within" in m:
+                self.err(pn, "property", f"'trigger'/'within' only apply to response properties ({pid} is {kind})")
+            if e is None or (kind == "response" and trig is None):
+                continue
+            out.append(Property(pid, kind, e, self.string(m.get("description"), "description"), self.loc(pn),
+                                trig, within, expect))
+        return tuple(out)
+
+
+def load(source: str | os.PathLike[str], *, name: str | None = None) -> Spec:
+    """Load a spec from a path or from YAML text.
+
+    A ``str`` containing a newline, or not naming an existing file, is taken as spec text
+    (``name`` is then the file name used in diagnostics, default ``<spec>``).
+    Raises :class:`SpecError` for every kind of invalid spec, and nothing else.
+    """
+    if isinstance(source, os.PathLike) or (isinstance(source, str) and "\n" not in source and
+                                           len(source) < 4096 and source.endswith((".yaml", ".yml"))):
+        path = Path(source)
+        try:
+            data = path.read_bytes()
+        except OSError as exc:
+            raise SpecError([Diagnostic(str(path), 1, 1, "io", f"cannot read spec: {exc.strerror or exc}")]) from None
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise SpecError([Diagnostic(str(path), 1, 1, "encoding", f"spec is not UTF-8 text ({exc.reason})")]) from None
+        file = name or str(path)
+    else:
+        text = str(source)
+        file = name or "<spec>"
+    b = _Builder(text, file)
+    try:
+        spec = b.build()
+    except SpecError:
+        raise
+    except RecursionError:  # pragma: no cover - the depth limits make this unreachable
+        raise SpecError([Diagnostic(file, 1, 1, "limit", "spec too deeply nested")], text) from None
+    if spec is None:
+        raise SpecTypeError(b.diags, text)
+    return spec

@@ -1,0 +1,186 @@
+"""Safe YAML -> a tree of :class:`YNode` with source marks. Nothing is constructed but
+strings, numbers, bools, nulls, lists and string-keyed maps.
+
+PyYAML composes the node graph (C parser when available, safe resolver); this module walks
+it iteratively with limits, so that no YAML tag constructs an object, duplicate keys are
+errors, alias expansion is bounded, and deep nesting is refused before any recursion.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import yaml
+
+from .errors import Diagnostic, SpecLimitError, SpecSyntaxError
+
+__all__ = ["MAX_DEPTH", "MAX_FILE_BYTES", "MAX_NODES", "YNode", "parse_yaml"]
+
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 40
+MAX_NODES = 50_000
+
+_SCALAR_TAGS = {
+    "tag:yaml.org,2002:str",
+    "tag:yaml.org,2002:int",
+    "tag:yaml.org,2002:float",
+    "tag:yaml.org,2002:bool",
+    "tag:yaml.org,2002:null",
+}
+_MAP_TAG = "tag:yaml.org,2002:map"
+_SEQ_TAG = "tag:yaml.org,2002:seq"
+
+try:  # pragma: no cover - depends on the PyYAML build
+    _Loader: Any = yaml.CSafeLoader
+except AttributeError:  # pragma: no cover
+    _Loader = yaml.SafeLoader
+
+
+@dataclass(frozen=True)
+class YNode:
+    """A YAML value with its 1-based position. ``value``: dict[str, YNode], list[YNode] or a
+    scalar (str, int, float, bool, None). ``quoted`` is True for quoted scalars."""
+
+    value: Any
+    line: int
+    col: int
+    quoted: bool = False
+
+    def get(self, key: str) -> YNode | None:
+        return self.value.get(key) if isinstance(self.value, dict) else None
+
+
+def _depth_check(text: str, file: str) -> None:
+    """Refuse nesting deeper than MAX_DEPTH using the (iterative) scanner only."""
+    depth = 0
+    starts = (yaml.BlockMappingStartToken, yaml.BlockSequenceStartToken, yaml.FlowMappingStartToken,
+              yaml.FlowSequenceStartToken)
+    ends = (yaml.BlockEndToken, yaml.FlowMappingEndToken, yaml.FlowSequenceEndToken)
+    for tok in yaml.scan(text, Loader=_Loader):
+        if isinstance(tok, starts):
+            depth += 1
+            if depth > MAX_DEPTH:
+                m = tok.start_mark
+                raise SpecLimitError([Diagnostic(file, m.line + 1, m.column + 1, "limit",
+                                                 f"YAML nested deeper than {MAX_DEPTH} levels")], text)
+        elif isinstance(tok, ends):
+            depth -= 1
+
+
+def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
+    tag = node.tag
+    v = node.value
+    if tag == "tag:yaml.org,2002:str":
+        return v
+    if tag == "tag:yaml.org,2002:null":
+        return None
+    if tag == "tag:yaml.org,2002:bool":
+        return v.lower() in ("true", "yes", "on")
+    if tag == "tag:yaml.org,2002:int":
+        s = v.replace("_", "")
+        try:
+            if s.lower().startswith(("0x", "-0x", "+0x")):
+                return int(s, 16)
+            if s.lower().startswith(("0o", "-0o", "+0o")):
+                return int(s, 8)
+            if ":" in s:  # YAML 1.1 sexagesimal: refuse, it is never intended in a spec
+                raise ValueError
+            return int(s)
+        except ValueError:
+            m = node.start_mark
+            raise SpecSyntaxError([Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable integer {v!r}")], text) from None
+    # float
+    s = v.replace("_", "").lower()
+    if s in (".inf", "+.inf"):
+        return float("inf")
+    if s == "-.inf":
+        return float("-inf")
+    if s == ".nan":
+        return float("nan")
+    try:
+        if ":" in s:
+            raise ValueError
+        return float(s)
+    except ValueError:
+        m = node.start_mark
+        raise SpecSyntaxError([Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable number {v!r}")], text) from None
+
+
+def parse_yaml(text: str, file: str) -> YNode:
+    """Parse spec text safely. Raises only :class:`SpecError` subclasses."""
+    if len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
+        raise SpecLimitError([Diagnostic(file, 1, 1, "limit", f"spec larger than {MAX_FILE_BYTES} bytes")])
+    try:
+        _depth_check(text, file)
+        root = yaml.compose(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as exc:
+        m = exc.problem_mark or exc.context_mark
+        line, col = (m.line + 1, m.column + 1) if m is not None else (1, 1)
+        msg = " ".join(x for x in (exc.context, exc.problem) if x) or "malformed YAML"
+        raise SpecSyntaxError([Diagnostic(file, line, col, "yaml", msg)], text) from None
+    except yaml.YAMLError as exc:
+        raise SpecSyntaxError([Diagnostic(file, 1, 1, "yaml", str(exc).splitlines()[0] if str(exc) else "malformed YAML")], text) from None
+    except (UnicodeError, ValueError) as exc:
+        raise SpecSyntaxError([Diagnostic(file, 1, 1, "yaml", f"unreadable text: {exc}")], text) from None
+    if root is None:
+        raise SpecSyntaxError([Diagnostic(file, 1, 1, "empty", "the spec is empty")], text)
+    return _convert(root, file, text)
+
+
+def _convert(root: yaml.Node, file: str, text: str) -> YNode:
+    """Iterative walk with node budget and depth bound (covers alias bombs and cycles)."""
+    count = 0
+
+    def diag(node: yaml.Node, code: str, msg: str) -> Diagnostic:
+        m = node.start_mark
+        return Diagnostic(file, m.line + 1, m.column + 1, code, msg)
+
+    # Build bottom-up with an explicit stack: (node, depth, parent_container, key)
+    result: dict[str, YNode] = {}
+    stack: list[tuple[yaml.Node, int, Any, Any]] = [(root, 0, result, "root")]
+    while stack:
+        node, depth, parent, key = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise SpecLimitError([diag(node, "limit", f"more than {MAX_NODES} YAML nodes (alias expansion?)")], text)
+        if depth > MAX_DEPTH:
+            raise SpecLimitError([diag(node, "limit", f"YAML nested deeper than {MAX_DEPTH} levels (recursive alias?)")], text)
+        m = node.start_mark
+        line, col = m.line + 1, m.column + 1
+        if isinstance(node, yaml.ScalarNode):
+            if node.tag not in _SCALAR_TAGS:
+                raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)
+            yn = YNode(_scalar(node, file, text), line, col, node.style in ("'", '"'))
+        elif isinstance(node, yaml.SequenceNode):
+            if node.tag != _SEQ_TAG:
+                raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)
+            items: list[Any] = [None] * len(node.value)
+            yn = YNode(items, line, col)
+            for i in range(len(node.value) - 1, -1, -1):
+                stack.append((node.value[i], depth + 1, items, i))
+        elif isinstance(node, yaml.MappingNode):
+            if node.tag != _MAP_TAG:
+                raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)
+            mapping: dict[str, Any] = {}
+            yn = YNode(mapping, line, col)
+            seen: dict[str, int] = {}
+            pending = []
+            for knode, vnode in node.value:
+                if not isinstance(knode, yaml.ScalarNode) or knode.tag == "tag:yaml.org,2002:merge":
+                    raise SpecSyntaxError([diag(knode, "yaml-key", "keys must be plain names (no merge keys, lists or maps as keys)")], text)
+                if knode.tag not in _SCALAR_TAGS:
+                    raise SpecSyntaxError([diag(knode, "yaml-tag", f"YAML tag {knode.tag!r} is not allowed in a spec")], text)
+                k = knode.value if knode.tag == "tag:yaml.org,2002:str" else str(_scalar(knode, file, text))
+                if k in seen:
+                    raise SpecSyntaxError([diag(knode, "duplicate-key",
+                                                f"duplicate key '{k}' (first at line {seen[k]})")], text)
+                seen[k] = knode.start_mark.line + 1
+                mapping[k] = None
+                pending.append((vnode, k))
+            for vnode, k in reversed(pending):
+                stack.append((vnode, depth + 1, mapping, k))
+        else:  # pragma: no cover
+            raise SpecSyntaxError([diag(node, "yaml", "unsupported YAML node")], text)
+        parent[key] = yn
+    return result["root"]
