@@ -1,0 +1,160 @@
+# The PSS as the paper states it formally (section "Timed Rule-Based Output Supervision via
+# PSS"): guards u1-u5 and outputs y1-y6 taken literally, with the table's 16 parameters and
+# their stated units. The paper gives no rule order, no counter semantics beyond "a discrete
+# counter c1 tracks time spent in selected modes" and no gear-init rule; where this spec has
+# to choose, a `note:` says what was chosen. For comparison with the released semantics
+# (pss.yaml), not for driving.
+pss: 1
+name: pss_paper
+version: "1.0.0"
+description: >
+  The paper's formal PSS: literal guards on the longitudinal/lateral (body-frame) velocity,
+  one mode-duration counter c1, T_* durations read as "applied for T ticks".
+tick: 0.1 s
+
+parameters:
+  v_limit:      {value: 7.5, unit: km/h, range: [0, 30], description: Kinematic velocity upper bound}
+  v_stall:      {value: 2.0, unit: km/h, range: [0, 10], description: Low-velocity stall threshold}
+  delta_x:      {value: 0.075, unit: m, range: [0, 1], description: Longitudinal alignment tolerance}
+  Y_boundary:   {value: -239.4, unit: m, range: [-300, -150], description: Spatial boundary of the parking lot}
+  v_y_th:       {value: -0.01, unit: km/h, range: [-10, 0], description: Lateral velocity run-off threshold,
+                 note: "As printed: km/h. Compared with |v_y| in m/s; the unit conversion is exact (5/18)."}
+  eps_f:        {value: 1.0e-5, range: [0, 0.01], description: Numerical deadband floating zero}
+  alpha_rev_th: {value: 0.11, range: [0, 1], description: Throttle lower bound in reverse mode}
+  alpha_boost:  {value: 0.3, range: [0, 1], description: Stall prevention micro-throttle input}
+  alpha_recover: {value: 0.3, range: [0, 1], description: Forced recovery throttle input}
+  P_stop:       {value: 0.9, range: [0, 1], description: Terminal alignment braking input}
+  P_edge:       {value: 0.3, range: [0, 1], description: Boundary guarding braking input}
+  T_stall:      {value: 21, unit: ticks, range: [0, 1000], description: Maximum allowable stall duration}
+  T_boost:      {value: 10, unit: ticks, range: [0, 1000], description: Boost torque injection duration}
+  T_stop:       {value: 21, unit: ticks, range: [0, 1000], description: Hold duration for terminal stop}
+  T_edge:       {value: 4, unit: ticks, range: [0, 1000], description: Reaction buffer at spatial edge}
+  T_recover:    {value: 25, unit: ticks, range: [0, 1000], description: Forced recovery phase duration}
+  theta_max:    {value: 0.7, range: [0, 1], description: Recovery steering magnitude,
+                 note: "Undefined in the paper; the released value."}
+  P_failsafe:   {value: 1.0, range: [0, 1], description: Brake of the fail-safe command (toolkit addition)}
+
+inputs:
+  x:        {type: real, unit: m, range: [-100000, 100000], description: "Ego x, CARLA world frame"}
+  y:        {type: real, unit: m, range: [-100000, 100000], description: "Ego y, CARLA world frame"}
+  yaw:      {type: real, unit: deg, range: [-720, 720], description: Ego yaw}
+  vx:       {type: real, unit: m/s, range: [-200, 200], description: World-frame velocity x}
+  vy:       {type: real, unit: m/s, range: [-200, 200], description: World-frame velocity y}
+  vz:       {type: real, unit: m/s, range: [-200, 200], description: World-frame velocity z}
+  x_goal:   {type: real, unit: m, range: [-100000, 100000], description: Target slot centre x}
+  gear:     {type: int, range: [-1, 100], description: Reported gear (unused by the paper's rules)}
+  throttle: {type: real, range: [0, 1], description: Nominal throttle u_th}
+  brake:    {type: real, range: [0, 1], description: Nominal brake u_br}
+  steer:    {type: real, range: [-1, 1], description: Nominal steer}
+  reverse:  {type: bool, description: Reverse flag R}
+
+derived:
+  v_lon:
+    expr: vx * cos(yaw) + vy * sin(yaw)
+    description: Longitudinal (body x) velocity v_x
+  v_lat:
+    expr: vy * cos(yaw) - vx * sin(yaw)
+    description: Lateral (body y, to the right) velocity v_y
+
+variables:
+  c_stall:   {type: counter, description: Ticks for which u2 has held}
+  c1:        {type: counter, description: The paper's counter c1 — ticks spent in the current timed mode}
+  boosting:  {type: flag, description: In z3}
+  stopping:  {type: flag, description: In z4}
+  guarding:  {type: flag, description: In z5}
+  recovering: {type: flag, description: In z6}
+  steer_set: {type: value, init: 0, description: Recovery steer}
+
+commands: [throttle, brake, steer, reverse]
+
+states:
+  z1: {title: Nominal Inference, description: Pass-through}
+  z2: {title: Kinematic Regulation, description: Throttle cut above v_limit}
+  z3: {title: Stall Prevention (Boost), description: Micro-throttle}
+  z4: {title: Target Alignment (Stop), description: Terminal stop}
+  z5: {title: Boundary Guarding, description: Braking at the lot boundary}
+  z6: {title: Forced Recovery, description: Time-bounded reverse after z5}
+default_state: z1
+
+guards:
+  u1: {expr: abs(v_lon) >= abs(v_limit), paper: "|v_x| >= |v_limit|", description: Speed limit violated}
+  u2:
+    expr: >-
+      ((not reverse and throttle < eps_f) or (reverse and throttle < alpha_rev_th))
+      and brake < eps_f and abs(v_lon) < abs(v_stall)
+    paper: "((not R and u_th < eps_f) or (R and u_th < alpha_rev_th)) and u_br < eps_f and |v_x| < |v_stall|"
+    description: Stall
+  u3: {expr: brake > eps_f, paper: "u_br > eps_f", description: Brake applied}
+  u4: {expr: abs(x - x_goal) < delta_x, paper: "|x - x_goal| < delta_x", description: At the target x}
+  u5:
+    expr: not reverse and abs(y) > abs(Y_boundary) and abs(v_lat) > abs(v_y_th)
+    paper: "not R and |y| > |Y_boundary| and |v_y| > |v_y,th|"
+    description: Run-off at the boundary
+
+outputs:
+  y1: {state: z1, set: {}, description: No intervention}
+  y2: {state: z2, set: {throttle: 0}, description: "throttle = 0"}
+  y3: {state: z3, set: {throttle: alpha_boost}, description: "throttle = alpha_boost"}
+  y4: {state: z4, set: {throttle: 0, brake: P_stop, steer: 0, reverse: true}, description: Terminal stop}
+  y5: {state: z5, set: {throttle: 0, brake: P_edge, reverse: true}, description: Edge brake}
+  y6: {state: z6, set: {throttle: alpha_recover, brake: 0, steer: steer_set, reverse: true}, description: Recovery}
+
+rules:
+  - id: S1
+    description: Stall timing — count consecutive ticks of u2
+    when: u2
+    do: [{set: {c_stall: c_stall + 1 tick}}]
+    else: [{set: {c_stall: 0}}]
+  - id: S2
+    description: Enter z3 after T_stall stalled ticks (from z1/z2 only)
+    when: c_stall >= T_stall and not (boosting or stopping or guarding or recovering)
+    do: [{set: {boosting: true, c1: 0, c_stall: 0}}]
+    note: "Choice: the paper names T_stall 'maximum allowable stall duration'; read as 'enter after T_stall ticks'."
+  - id: S3
+    description: Enter z4 on u4 (preempts z3)
+    when: u4 and not (stopping or guarding or recovering)
+    do: [{set: {stopping: true, boosting: false, c1: 0}}]
+  - id: S4
+    description: Enter z5 on u5 (preempts z3 and z4)
+    when: u5 and not (guarding or recovering)
+    do: [{set: {guarding: true, stopping: false, boosting: false, c1: 0}}]
+  - id: S5
+    description: c1 counts the ticks of the current timed mode
+    when: boosting or stopping or guarding or recovering
+    do: [{set: {c1: c1 + 1 tick}}]
+  - id: S6
+    description: Leave z3 after T_boost ticks or on u3
+    when: boosting and (c1 > T_boost or u3)
+    do: [{set: {boosting: false, c1: 0}}]
+  - id: S7
+    description: Leave z4 after T_stop ticks
+    when: stopping and c1 > T_stop
+    do: [{set: {stopping: false, c1: 0}}]
+  - id: S8
+    description: After T_edge ticks of z5, switch to z6 ("triggered sequentially after z5")
+    when: guarding and c1 > T_edge
+    do: [{set: {guarding: false, recovering: true, c1: 1 tick, steer_set: if x < x_goal then theta_max else -theta_max}}]
+  - id: S9
+    description: Leave z6 after T_recover ticks
+    when: recovering and c1 > T_recover
+    do: [{set: {recovering: false, c1: 0}}]
+  - id: O2
+    description: "u1: throttle cut"
+    when: u1
+    do: [{apply: y2}]
+  - id: O3
+    when: boosting
+    do: [{apply: y3}]
+  - id: O4
+    when: stopping
+    do: [{apply: y4}]
+  - id: O5
+    when: guarding
+    do: [{apply: y5}]
+  - id: O6
+    when: recovering
+    do: [{apply: y6}]
+    note: "Choice: the released priority order z6 > z5 > z4 > z3 > z2 > z1 (later rules overwrite)."
+
+failsafe:
+  set: {throttle: 0, brake: P_failsafe, steer: 0, reverse: false}
