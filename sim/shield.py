@@ -1,0 +1,123 @@
+"""Adapter from the simulator to the PSS shield runtimes (imported lazily).
+
+Prefers the generated batch runtime `pss_codegen.build(spec).BatchShield(n)`; falls back to
+one `pss_spec.Interpreter` per lane when `pss_codegen` is not importable. Inputs use the
+canonical names: x, y [m], yaw [deg], vx, vy, vz [m/s, world frame], x_goal [m], gear [int],
+throttle, brake [0..1], steer [-1..1], reverse [bool].
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sim.vehicle import COMMAND_DTYPE
+
+__all__ = ["INPUT_NAMES", "SCALAR_MODES", "ShieldAdapter", "ShieldUnavailable", "resolve_spec"]
+
+INPUT_NAMES = ("x", "y", "yaw", "vx", "vy", "vz", "x_goal", "gear",
+               "throttle", "brake", "steer", "reverse")
+SCALAR_MODES = ("z1", "z2", "z3", "z4", "z5", "z6", "failsafe")
+
+
+class ShieldUnavailable(RuntimeError):
+    """The shield packages (pss_spec / pss_codegen) cannot be imported or built."""
+
+
+def resolve_spec(spec: str) -> str:
+    """'default' names `pss_spec.DEFAULT_SPEC`; anything else is a path to a spec file."""
+    if spec != "default":
+        if not Path(spec).exists():
+            raise ShieldUnavailable(f"shield spec file not found: {spec!r}")
+        return spec
+    try:
+        import pss_spec
+    except ImportError as exc:
+        raise ShieldUnavailable(
+            "--shield default needs the pss_spec package, which is not importable "
+            f"({exc}); pass --shield none to run without a shield") from exc
+    return str(pss_spec.DEFAULT_SPEC)
+
+
+class ShieldAdapter:
+    """N shield lanes behind one `step(inputs) -> (command, mode, failsafe)` call."""
+
+    def __init__(self, spec: str, n: int, backend: str = "auto") -> None:
+        self.spec_path = resolve_spec(spec)
+        self.n = n
+        self._batch: Any = None
+        self._scalar: list[Any] = []
+        self.backend = ""
+        errors: list[str] = []
+        if backend in ("auto", "codegen"):
+            try:
+                import pss_codegen
+
+                mod = pss_codegen.build(self.spec_path)
+                self._batch = mod.BatchShield(n)
+                self.modes: tuple[str, ...] = tuple(mod.BatchShield.MODES)
+                self.backend = "codegen"
+            except ImportError as exc:
+                errors.append(f"pss_codegen: {exc}")
+        if self._batch is None and backend in ("auto", "interpreter"):
+            try:
+                import pss_spec
+
+                spec_obj = pss_spec.load(self.spec_path)
+                self._scalar = [pss_spec.Interpreter(spec_obj) for _ in range(n)]
+                self.modes = SCALAR_MODES
+                self.backend = "interpreter"
+            except ImportError as exc:
+                errors.append(f"pss_spec: {exc}")
+        if not self.backend:
+            raise ShieldUnavailable("no shield runtime importable: " + "; ".join(errors))
+        self.reset()
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Reset the lanes in `mask` (all lanes when None)."""
+        if self._batch is not None:
+            self._batch.reset(mask)
+            return
+        for i, sh in enumerate(self._scalar):
+            if mask is None or bool(mask[i]):
+                sh.reset()
+
+    def _mode_index(self, mode: Any) -> int:
+        if isinstance(mode, str):
+            return self.modes.index(mode) if mode in self.modes else len(self.modes) - 1
+        return int(mode)
+
+    def step(self, inputs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One 10 Hz supervisor step on all lanes; returns (commands, mode index, failsafe)."""
+        cmd = np.zeros(self.n, dtype=COMMAND_DTYPE)
+        if self._batch is not None:
+            out = self._batch.step({k: np.asarray(inputs[k]) for k in INPUT_NAMES})
+            cmd["throttle"] = np.asarray(out["throttle"], dtype=float)
+            cmd["brake"] = np.asarray(out["brake"], dtype=float)
+            cmd["steer"] = np.asarray(out["steer"], dtype=float)
+            cmd["reverse"] = np.asarray(out["reverse"], dtype=bool)
+            mode = np.asarray(out["mode"], dtype=np.int64)
+            fs = np.asarray(out.get("failsafe", np.zeros(self.n, bool)), dtype=bool)
+            return cmd, mode, fs
+        mode = np.zeros(self.n, dtype=np.int64)
+        fs = np.zeros(self.n, dtype=bool)
+        for i, sh in enumerate(self._scalar):
+            row = {k: _scalar(inputs[k][i]) for k in INPUT_NAMES}
+            out = sh.step(row)
+            cmd[i] = (float(out["throttle"]), float(out["brake"]), float(out["steer"]),
+                      bool(out["reverse"]))
+            mode[i] = self._mode_index(out["mode"])
+            fs[i] = bool(out.get("failsafe", False))
+        return cmd, mode, fs
+
+
+def _scalar(v: Any) -> Any:
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
