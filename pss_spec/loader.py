@@ -13,7 +13,7 @@ from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
-from .errors import Diagnostic, SpecError, SpecTypeError, suggest
+from .errors import Diagnostic, SpecError, SpecLimitError, SpecSyntaxError, SpecTypeError, suggest
 from .expr import BOOL, MODE, Const, Expr, Type
 from .model import (
     Apply,
@@ -60,6 +60,7 @@ class _Builder:
         self.file = file
         self.diags: list[Diagnostic] = []
         self.names: dict[str, tuple[str, int]] = {}  # global namespace: name -> (section, line)
+        self.broken_guards: set[str] = set()
 
     # ---- diagnostics -------------------------------------------------------------------
     def err(self, node: YNode | None, code: str, msg: str, hint: str = "", at: tuple[int, int] | None = None) -> None:
@@ -92,8 +93,8 @@ class _Builder:
             return None
         for k, v in m.items():
             if k not in allowed:
-                self.err(v, "unknown-key", f"unknown key '{k}' in {what}", suggest(k, allowed),
-                         at=(v.line, max(v.col - len(k) - 2, 1)) if v.line == node.line or True else None)
+                at = node.key_pos.get(k) if node.key_pos else None
+                self.err(v, "unknown-key", f"unknown key '{k}' in {what}", suggest(k, allowed), at=at)
         for k, req in allowed.items():
             if req and k not in m:
                 self.err(node, "missing-key", f"{what} lacks required key '{k}'")
@@ -192,7 +193,7 @@ class _Builder:
         in_by = {i.name: i for i in inputs}
         rule_syms.update({c: Symbol("channel", in_by[c].type) for c in commands if c in in_by})
         guards = self.guards(top.get("guards"), rule_syms)
-        rule_syms.update({g.name: Symbol("guard", BOOL) for g in guards})
+        rule_syms.update({g: Symbol("guard", BOOL) for g in [*(g.name for g in guards), *self.broken_guards]})
         outputs = self.outputs(top.get("outputs"), rule_syms, commands, state_names)
         rules = self.rules(top.get("rules"), rule_syms, {o.name for o in outputs})
         failsafe = self.failsafe(top.get("failsafe"), base_syms, commands, {p.name for p in params})
@@ -405,14 +406,15 @@ class _Builder:
             if m is None or not self.declare(name, "guards", n):
                 continue
             e = self.expr(m.get("expr"), Scope(self.file, local, what=f"guard '{name}'"))
+            local[name] = Symbol("guard", BOOL)  # later guards may use earlier ones
             if e is None:
+                self.broken_guards.add(name)  # still a known name: no cascade of errors
                 continue
             if e.ty != BOOL:
                 self.err(m.get("expr"), "type", f"guard '{name}' must be a condition (bool), but it is {e.ty}")
                 continue
             out.append(Guard(name, e, self.string(m.get("description"), "description"), self.loc(n),
                              self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
-            local[name] = Symbol("guard", BOOL)  # later guards may use earlier ones
         return tuple(out)
 
     def assigns(self, node: YNode | None, syms: dict[str, Symbol], targets: Callable[[str], str | None],
@@ -662,5 +664,10 @@ def load(source: str | os.PathLike[str], *, name: str | None = None) -> Spec:
     except RecursionError:  # pragma: no cover - the depth limits make this unreachable
         raise SpecError([Diagnostic(file, 1, 1, "limit", "spec too deeply nested")], text) from None
     if spec is None:
+        codes = {d.code for d in b.diags}
+        if "limit" in codes:
+            raise SpecLimitError(b.diags, text)
+        if codes <= {"syntax", "yaml"}:
+            raise SpecSyntaxError(b.diags, text)
         raise SpecTypeError(b.diags, text)
     return spec

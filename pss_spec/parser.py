@@ -89,6 +89,8 @@ class _Parser:
         pos = 0
         text = self.text
         while pos < len(text):
+            if text.startswith("**", pos):
+                raise self.error(pos, "unexpected '**'", "write x*x instead of a power")
             m = _TOKEN_RE.match(text, pos)
             if not m:
                 ch = text[pos]

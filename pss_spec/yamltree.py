@@ -46,6 +46,7 @@ class YNode:
     line: int
     col: int
     quoted: bool = False
+    key_pos: dict[str, tuple[int, int]] | None = None  # for maps: each key's own position
 
     def get(self, key: str) -> YNode | None:
         return self.value.get(key) if isinstance(self.value, dict) else None
@@ -163,7 +164,8 @@ def _convert(root: yaml.Node, file: str, text: str) -> YNode:
             if node.tag != _MAP_TAG:
                 raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)
             mapping: dict[str, Any] = {}
-            yn = YNode(mapping, line, col)
+            key_pos: dict[str, tuple[int, int]] = {}
+            yn = YNode(mapping, line, col, key_pos=key_pos)
             seen: dict[str, int] = {}
             pending = []
             for knode, vnode in node.value:
@@ -176,6 +178,7 @@ def _convert(root: yaml.Node, file: str, text: str) -> YNode:
                     raise SpecSyntaxError([diag(knode, "duplicate-key",
                                                 f"duplicate key '{k}' (first at line {seen[k]})")], text)
                 seen[k] = knode.start_mark.line + 1
+                key_pos[k] = (knode.start_mark.line + 1, knode.start_mark.column + 1)
                 mapping[k] = None
                 pending.append((vnode, k))
             for vnode, k in reversed(pending):
