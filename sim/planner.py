@@ -116,6 +116,15 @@ def _collision_free(path: Path, obs: Obstacles, p: VehicleParams, margin: float,
     return not bool(rects_overlap(ego, other).any())
 
 
+def _approach_ok(path: Path, gx: float, half_wb: float, tail_m: float = 0.3) -> bool:
+    """True when the ego origin stays on the aisle side of the goal x until the last
+    `tail_m` of the path: the released supervisor latches its stop on |x - x_goal| alone."""
+    xo = path.x + half_wb * np.cos(path.yaw)
+    side = np.sign(xo[0] - gx)
+    head = path.s < path.s[-1] - tail_m
+    return bool(np.all((xo[head] - gx) * side > 0.1))
+
+
 def _rs(start, goal, radius: float, step: float) -> Path:
     import rsplan
 
@@ -135,12 +144,16 @@ def plan_rear_in(lot: LotMap, obs: Obstacles, p: VehicleParams, start_xyyaw: tup
     gyaw = math.pi if row_side > 0 else 0.0  # nose toward the aisle
     goal = (gx - half_wb * math.cos(gyaw), gy - half_wb * math.sin(gyaw), gyaw)
     travel = 1.0 if math.sin(yaw0) > 0 else -1.0  # +1: driving toward +y
-    for margin in cfg.margins_m:
+    def ok(path: Path, margin: float, strict: bool) -> bool:
+        return _collision_free(path, obs, p, margin, lot) and (
+            not strict or _approach_ok(path, gx, half_wb))
+
+    for strict, margin in [(st, m) for st in (True, False) for m in cfg.margins_m]:
         best: tuple[float, Path] | None = None
         found = 0
         for radius in cfg.radii_m:
             cand = _rs(start, goal, radius, cfg.step_m)
-            if cand.direction[-1] < 0 and _collision_free(cand, obs, p, margin, lot):
+            if cand.direction[-1] < 0 and ok(cand, margin, strict):
                 cost = cand.length_m + cfg.cusp_cost_m * cand.cusps
                 if best is None or cost < best[0]:
                     best = (cost, cand)
@@ -157,9 +170,11 @@ def plan_rear_in(lot: LotMap, obs: Obstacles, p: VehicleParams, start_xyyaw: tup
                         if not _collision_free(a, obs, p, margin, lot):
                             continue
                         b = _rs((sx, sy, syaw), goal, radius, cfg.step_m)
-                        if b.direction[-1] > 0 or not _collision_free(b, obs, p, margin, lot):
+                        if b.direction[-1] > 0:
                             continue
                         cand = _concat(a, b)
+                        if not ok(cand, margin, strict):
+                            continue
                         cost = cand.length_m + cfg.cusp_cost_m * cand.cusps
                         found += 1
                         if best is None or cost < best[0]:

@@ -34,11 +34,12 @@ def resolve_spec(spec: str) -> str:
         return spec
     try:
         import pss_spec
-    except ImportError as exc:
+
+        return str(pss_spec.DEFAULT_SPEC)
+    except (ImportError, AttributeError) as exc:
         raise ShieldUnavailable(
             "--shield default needs the pss_spec package, which is not importable "
             f"({exc}); pass --shield none to run without a shield") from exc
-    return str(pss_spec.DEFAULT_SPEC)
 
 
 class ShieldAdapter:
@@ -59,7 +60,7 @@ class ShieldAdapter:
                 self._batch = mod.BatchShield(n)
                 self.modes: tuple[str, ...] = tuple(mod.BatchShield.MODES)
                 self.backend = "codegen"
-            except ImportError as exc:
+            except (ImportError, AttributeError) as exc:  # absent, or a bare namespace
                 errors.append(f"pss_codegen: {exc}")
         if self._batch is None and backend in ("auto", "interpreter"):
             try:
@@ -69,7 +70,7 @@ class ShieldAdapter:
                 self._scalar = [pss_spec.Interpreter(spec_obj) for _ in range(n)]
                 self.modes = SCALAR_MODES
                 self.backend = "interpreter"
-            except ImportError as exc:
+            except (ImportError, AttributeError) as exc:
                 errors.append(f"pss_spec: {exc}")
         if not self.backend:
             raise ShieldUnavailable("no shield runtime importable: " + "; ".join(errors))
