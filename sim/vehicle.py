@@ -52,7 +52,7 @@ class VehicleParams:
     throttle_accel_mps2: float = 3.5  # ASSUMED: drive acceleration at throttle 1
     brake_decel_mps2: float = 8.0  # ASSUMED: deceleration at brake 1
     rolling_decel_mps2: float = 0.25  # ASSUMED: rolling resistance while moving
-    breakaway_decel_mps2: float = 0.35  # ASSUMED: static resistance; throttle <= 0.1 stalls
+    breakaway_decel_mps2: float = 0.4  # ASSUMED: static resistance; throttle < 0.114 stalls
     drag_per_m: float = 0.01  # ASSUMED: aerodynamic drag a = drag * v^2 [1/m]
     dt_s: float = 1.0 / 30.0  # physics tick (30 Hz)
 
