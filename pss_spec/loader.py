@@ -43,13 +43,81 @@ __all__ = ["FORMAT_VERSION", "load"]
 FORMAT_VERSION = 1
 
 TOP_KEYS = {
-    "pss": True, "name": True, "version": True, "tick": True, "description": False,
-    "parameters": True, "inputs": True, "derived": False, "variables": False,
-    "commands": True, "states": True, "default_state": True, "guards": False,
-    "outputs": True, "rules": True, "failsafe": True, "properties": False,
+    "pss": True,
+    "name": True,
+    "version": True,
+    "tick": True,
+    "description": False,
+    "parameters": True,
+    "inputs": True,
+    "derived": False,
+    "variables": False,
+    "commands": True,
+    "states": True,
+    "default_state": True,
+    "guards": False,
+    "outputs": True,
+    "rules": True,
+    "failsafe": True,
+    "properties": False,
 }
-RESERVED = {"mode", "if", "then", "else", "and", "or", "not", "implies", "true", "false",
-            "apply", "set", "pre", "input", "abs", "min", "max", "sqrt", "sin", "cos"}
+RESERVED = {
+    "mode",
+    "if",
+    "then",
+    "else",
+    "and",
+    "or",
+    "not",
+    "implies",
+    "true",
+    "false",
+    "apply",
+    "set",
+    "pre",
+    "input",
+    "abs",
+    "min",
+    "max",
+    "sqrt",
+    "sin",
+    "cos",
+}
+#: Every mapping of the format, with its keys (True = required). The JSON Schema
+#: (pss_spec/schema.json) is checked against this table by a test.
+KEYS: dict[str, dict[str, bool]] = {
+    "spec": TOP_KEYS,
+    "parameter": {
+        "value": True,
+        "unit": False,
+        "type": False,
+        "range": False,
+        "description": False,
+        "paper": False,
+        "note": False,
+    },
+    "input": {"type": True, "unit": False, "range": False, "description": False},
+    "derived": {"expr": True, "unit": False, "type": False, "description": False, "note": False},
+    "variable": {"type": True, "init": False, "unit": False, "description": False},
+    "state": {"title": True, "description": False},
+    "guard": {"expr": True, "description": False, "paper": False, "note": False},
+    "output": {"state": True, "set": False, "description": False, "paper": False, "note": False},
+    "rule": {"id": True, "description": False, "note": False, "paper": False, "when": False, "do": True, "else": False},
+    "apply": {"apply": True},
+    "set": {"set": True},
+    "if": {"if": True, "then": True, "elif": False, "else": False},
+    "elif": {"if": True, "then": True},
+    "failsafe": {"set": True, "description": False},
+    "property": {
+        "id": True,
+        "kind": True,
+        "expr": True,
+        "trigger": False,
+        "within": False,
+        "description": False,
+        "expect": False,
+    },
+}
 PROPERTY_KINDS = ("invariant", "response", "reachable")
 EXPECTS = ("", "proved", "refuted", "reachable", "unreachable")
 
@@ -170,7 +238,10 @@ class _Builder:
         root = parse_yaml(self.text, self.file)
         top = self.keys(root, TOP_KEYS, "the spec")
         if top is None:
-            raise SpecTypeError(self.diags or [Diagnostic(self.file, root.line, root.col, "structure", "the spec must be a mapping")], self.text)
+            raise SpecTypeError(
+                self.diags or [Diagnostic(self.file, root.line, root.col, "structure", "the spec must be a mapping")],
+                self.text,
+            )
         fmt = top.get("pss")
         if fmt is not None and fmt.value != FORMAT_VERSION:
             self.err(fmt, "format", f"unsupported spec format {fmt.value!r}; this loader reads format {FORMAT_VERSION}")
@@ -187,7 +258,9 @@ class _Builder:
         state_names = [s.name for s in states]
         default = self.string(top.get("default_state"), "default_state")
         if default and default not in state_names:
-            self.err(top.get("default_state"), "unknown-state", f"unknown state '{default}'", suggest(default, state_names))
+            self.err(
+                top.get("default_state"), "unknown-state", f"unknown state '{default}'", suggest(default, state_names)
+            )
         rule_syms = dict(base_syms)
         rule_syms.update({v.name: Symbol("var", v.type) for v in variables})
         in_by = {i.name: i for i in inputs}
@@ -240,8 +313,7 @@ class _Builder:
 
     def parameters(self, node: YNode | None) -> tuple[Parameter, ...]:
         out = []
-        allowed = {"value": True, "unit": False, "type": False, "range": False, "description": False,
-                   "paper": False, "note": False}
+        allowed = KEYS["parameter"]
         for name, pn in self.mapping(node, "parameters").items():
             m = self.keys(pn, allowed, f"parameter '{name}'")
             if m is None or not self.declare(name, "parameters", pn):
@@ -274,8 +346,18 @@ class _Builder:
             rng = self.range(m.get("range"), name)
             if rng is not None and not isinstance(value, bool) and not (rng[0] <= value <= rng[1]):
                 self.err(vnode, "range", f"'{name}' = {value} lies outside its admissible range [{rng[0]}, {rng[1]}]")
-            out.append(Parameter(name, value, ty, self.string(m.get("description"), "description"), self.loc(pn),
-                                 rng, self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
+            out.append(
+                Parameter(
+                    name,
+                    value,
+                    ty,
+                    self.string(m.get("description"), "description"),
+                    self.loc(pn),
+                    rng,
+                    self.string(m.get("paper"), "paper"),
+                    self.string(m.get("note"), "note"),
+                )
+            )
         return tuple(out)
 
     def range(self, node: YNode | None, name: str) -> tuple[float, float] | None:
@@ -295,27 +377,38 @@ class _Builder:
 
     def inputs(self, node: YNode | None) -> tuple[Input, ...]:
         out = []
-        allowed = {"type": True, "unit": False, "range": False, "description": False}
+        allowed = KEYS["input"]
         for name, n in self.mapping(node, "inputs").items():
             m = self.keys(n, allowed, f"input '{name}'")
             if m is None or not self.declare(name, "inputs", n):
                 continue
             base = self.string(m.get("type"), "type", "real")
             if base not in ("real", "int", "bool"):
-                self.err(m.get("type"), "type", f"input type must be real, int or bool, not '{base}'",
-                         suggest(base, ["real", "int", "bool"]))
+                self.err(
+                    m.get("type"),
+                    "type",
+                    f"input type must be real, int or bool, not '{base}'",
+                    suggest(base, ["real", "int", "bool"]),
+                )
                 continue
             unit = self.unit(m.get("unit"), f"unit of '{name}'")
             rng = self.range(m.get("range"), name)
             if base != "bool" and rng is None:
                 self.err(n, "range", f"numeric input '{name}' needs a physical range [low, high]")
-            out.append(Input(name, Type(base, unit), self.string(m.get("description"), "description"),  # type: ignore[arg-type]
-                             self.loc(n), rng))
+            out.append(
+                Input(
+                    name,
+                    Type(base, unit),  # type: ignore[arg-type]
+                    self.string(m.get("description"), "description"),
+                    self.loc(n),
+                    rng,
+                )
+            )
         return tuple(out)
 
     def derived(self, node: YNode | None, syms: dict[str, Symbol]) -> tuple[Derived, ...]:
         out = []
-        allowed = {"expr": True, "unit": False, "type": False, "description": False, "note": False}
+        allowed = KEYS["derived"]
         local = dict(syms)
         for name, n in self.mapping(node, "derived").items():
             m = self.keys(n, allowed, f"derived signal '{name}'")
@@ -331,14 +424,22 @@ class _Builder:
                     continue
                 e = convert(e, e.ty.unit, unit)
             assert e.ty is not None
-            out.append(Derived(name, e.ty, e, self.string(m.get("description"), "description"), self.loc(n),
-                               self.string(m.get("note"), "note")))
+            out.append(
+                Derived(
+                    name,
+                    e.ty,
+                    e,
+                    self.string(m.get("description"), "description"),
+                    self.loc(n),
+                    self.string(m.get("note"), "note"),
+                )
+            )
             local[name] = Symbol("derived", e.ty)
         return tuple(out)
 
     def variables(self, node: YNode | None) -> tuple[Variable, ...]:
         out = []
-        allowed = {"type": True, "init": False, "unit": False, "description": False}
+        allowed = KEYS["variable"]
         for name, n in self.mapping(node, "variables").items():
             m = self.keys(n, allowed, f"variable '{name}'")
             if m is None or not self.declare(name, "variables", n):
@@ -365,8 +466,12 @@ class _Builder:
                     continue
                 init = float(init)
             else:
-                self.err(m.get("type") or n, "type", f"variable type must be counter, flag or value, not '{kind}'",
-                         suggest(kind, ["counter", "flag", "value"]))
+                self.err(
+                    m.get("type") or n,
+                    "type",
+                    f"variable type must be counter, flag or value, not '{kind}'",
+                    suggest(kind, ["counter", "flag", "value"]),
+                )
                 continue
             out.append(Variable(name, kind, ty, init, self.string(m.get("description"), "description"), self.loc(n)))
         return tuple(out)
@@ -376,8 +481,12 @@ class _Builder:
         for n in self.seq(node, "commands"):
             name = self.string(n, "command")
             if name not in inputs:
-                self.err(n, "unknown-name", f"command channel '{name}' must name an input (the nominal command)",
-                         suggest(name, inputs))
+                self.err(
+                    n,
+                    "unknown-name",
+                    f"command channel '{name}' must name an input (the nominal command)",
+                    suggest(name, inputs),
+                )
                 continue
             if name in out:
                 self.err(n, "duplicate-name", f"command channel '{name}' listed twice")
@@ -388,11 +497,17 @@ class _Builder:
     def states(self, node: YNode | None) -> tuple[OpState, ...]:
         out = []
         for name, n in self.mapping(node, "states").items():
-            m = self.keys(n, {"title": True, "description": False}, f"state '{name}'")
+            m = self.keys(n, KEYS["state"], f"state '{name}'")
             if m is None or not self.declare(name, "states", n):
                 continue
-            out.append(OpState(name, self.string(m.get("title"), "title"), self.string(m.get("description"), "description"),
-                               self.loc(n)))
+            out.append(
+                OpState(
+                    name,
+                    self.string(m.get("title"), "title"),
+                    self.string(m.get("description"), "description"),
+                    self.loc(n),
+                )
+            )
         if not out and node is not None:
             self.err(node, "structure", "a spec declares at least one operational state")
         return tuple(out)
@@ -400,7 +515,7 @@ class _Builder:
     def guards(self, node: YNode | None, syms: dict[str, Symbol]) -> tuple[Guard, ...]:
         out = []
         local = dict(syms)
-        allowed = {"expr": True, "description": False, "paper": False, "note": False}
+        allowed = KEYS["guard"]
         for name, n in self.mapping(node, "guards").items():
             m = self.keys(n, allowed, f"guard '{name}'")
             if m is None or not self.declare(name, "guards", n):
@@ -413,12 +528,21 @@ class _Builder:
             if e.ty != BOOL:
                 self.err(m.get("expr"), "type", f"guard '{name}' must be a condition (bool), but it is {e.ty}")
                 continue
-            out.append(Guard(name, e, self.string(m.get("description"), "description"), self.loc(n),
-                             self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
+            out.append(
+                Guard(
+                    name,
+                    e,
+                    self.string(m.get("description"), "description"),
+                    self.loc(n),
+                    self.string(m.get("paper"), "paper"),
+                    self.string(m.get("note"), "note"),
+                )
+            )
         return tuple(out)
 
-    def assigns(self, node: YNode | None, syms: dict[str, Symbol], targets: Callable[[str], str | None],
-                what: str) -> tuple[Assign, ...]:
+    def assigns(
+        self, node: YNode | None, syms: dict[str, Symbol], targets: Callable[[str], str | None], what: str
+    ) -> tuple[Assign, ...]:
         out = []
         for target, vn in self.mapping(node, what).items():
             kind = targets(target)
@@ -451,8 +575,13 @@ class _Builder:
         bare_zero = isinstance(e, Const) and e.value == 0 and not e.unit
         if not bare_zero and not got.unit.same_dimension(want.unit):
             hint = f"write the number with its unit, e.g. '1 {want.unit}'" if got.unit.dimensionless else ""
-            self.err(node, "unit", f"'{target}' is in {want.unit} ({want.unit.describe()}) but the value is in "
-                                   f"{got.unit} ({got.unit.describe()})", hint)
+            self.err(
+                node,
+                "unit",
+                f"'{target}' is in {want.unit} ({want.unit.describe()}) but the value is in "
+                f"{got.unit} ({got.unit.describe()})",
+                hint,
+            )
             return None
         if bare_zero:
             return Const(0 if want.base == "int" else 0.0, "0", line=e.line, col=e.col, ty=want)
@@ -460,27 +589,38 @@ class _Builder:
             e = Const(float(e.value), e.text, line=e.line, col=e.col, ty=Type("real", got.unit))
         return convert(e, got.unit, want.unit) if got.unit != want.unit else e
 
-    def outputs(self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...],
-                states: list[str]) -> tuple[Output, ...]:
+    def outputs(
+        self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...], states: list[str]
+    ) -> tuple[Output, ...]:
         out = []
-        allowed = {"state": True, "set": False, "description": False, "paper": False, "note": False}
+        allowed = KEYS["output"]
         for name, n in self.mapping(node, "outputs").items():
             m = self.keys(n, allowed, f"output '{name}'")
             if m is None or not self.declare(name, "outputs", n):
                 continue
             st = self.string(m.get("state"), "state")
             if st not in states:
-                self.err(m.get("state"), "unknown-state", f"output '{name}' names unknown state '{st}'", suggest(st, states))
+                self.err(
+                    m.get("state"), "unknown-state", f"output '{name}' names unknown state '{st}'", suggest(st, states)
+                )
             asg = self.assigns(m.get("set"), syms, lambda t: "channel" if t in commands else None, f"output '{name}'")
-            out.append(Output(name, st, asg, self.string(m.get("description"), "description"), self.loc(n),
-                              self.string(m.get("paper"), "paper"), self.string(m.get("note"), "note")))
+            out.append(
+                Output(
+                    name,
+                    st,
+                    asg,
+                    self.string(m.get("description"), "description"),
+                    self.loc(n),
+                    self.string(m.get("paper"), "paper"),
+                    self.string(m.get("note"), "note"),
+                )
+            )
         return tuple(out)
 
     def rules(self, node: YNode | None, syms: dict[str, Symbol], outputs: set[str]) -> tuple[Rule, ...]:
         out = []
         ids: set[str] = set()
-        allowed = {"id": True, "description": False, "note": False, "paper": False, "when": False, "do": True,
-                   "else": False}
+        allowed = KEYS["rule"]
         for rn in self.seq(node, "rules"):
             m = self.keys(rn, allowed, "rule")
             if m is None:
@@ -496,8 +636,16 @@ class _Builder:
                 body = (If(((cond, body),), orelse, self.loc(m["when"])),) if cond is not None else ()
             elif "else" in m:
                 self.err(m["else"], "structure", f"rule {rid} has 'else' without 'when'")
-            out.append(Rule(rid, body, self.string(m.get("description"), "description"), self.loc(rn),
-                            self.string(m.get("note"), "note"), self.string(m.get("paper"), "paper")))
+            out.append(
+                Rule(
+                    rid,
+                    body,
+                    self.string(m.get("description"), "description"),
+                    self.loc(rn),
+                    self.string(m.get("note"), "note"),
+                    self.string(m.get("paper"), "paper"),
+                )
+            )
         return tuple(out)
 
     def condition(self, node: YNode | None, syms: dict[str, Symbol], what: str) -> Expr | None:
@@ -516,14 +664,14 @@ class _Builder:
                     self.err(sn, "structure", f"empty statement in {what}")
                 continue
             if "apply" in m:
-                self.keys(sn, {"apply": True}, "apply statement")
+                self.keys(sn, KEYS["apply"], "apply statement")
                 name = self.string(m["apply"], "apply")
                 if name not in outputs:
                     self.err(m["apply"], "unknown-name", f"unknown output '{name}'", suggest(name, outputs))
                     continue
                 out.append(Apply(name, self.loc(m["apply"])))
             elif "set" in m:
-                self.keys(sn, {"set": True}, "set statement")
+                self.keys(sn, KEYS["set"], "set statement")
 
                 def target(t: str) -> str | None:
                     s = syms.get(t)
@@ -531,14 +679,14 @@ class _Builder:
 
                 out.extend(self.assigns(m["set"], syms, target, f"{what}"))
             elif "if" in m:
-                self.keys(sn, {"if": True, "then": True, "elif": False, "else": False}, "if statement")
+                self.keys(sn, KEYS["if"], "if statement")
                 branches = []
                 cond = self.condition(m["if"], syms, what)
                 body = self.stmts(m.get("then"), syms, outputs, what)
                 if cond is not None:
                     branches.append((cond, body))
                 for en in self.seq(m.get("elif"), "elif"):
-                    em = self.keys(en, {"if": True, "then": True}, "elif branch")
+                    em = self.keys(en, KEYS["elif"], "elif branch")
                     if em is None or "if" not in em:
                         continue
                     c2 = self.condition(em["if"], syms, what)
@@ -550,13 +698,18 @@ class _Builder:
                     out.append(If(tuple(branches), orelse, self.loc(m["if"])))
             else:
                 k = next(iter(m))
-                self.err(sn, "structure", f"unknown statement '{k}' in {what}: use 'set', 'apply' or 'if'",
-                         suggest(k, ["set", "apply", "if"]))
+                self.err(
+                    sn,
+                    "structure",
+                    f"unknown statement '{k}' in {what}: use 'set', 'apply' or 'if'",
+                    suggest(k, ["set", "apply", "if"]),
+                )
         return tuple(out)
 
-    def failsafe(self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...],
-                 params: set[str]) -> FailSafe:
-        m = self.keys(node, {"set": True, "description": False}, "failsafe") if node is not None else None
+    def failsafe(
+        self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...], params: set[str]
+    ) -> FailSafe:
+        m = self.keys(node, KEYS["failsafe"], "failsafe") if node is not None else None
         if m is None:
             return FailSafe((), Loc(self.file, 1, 1))
         consts = {k: s for k, s in syms.items() if s.kind == "param"}
@@ -568,15 +721,26 @@ class _Builder:
 
             for sub in walk(a.expr):
                 if isinstance(sub, Name) and sub.name not in params:
-                    self.err(None, "failsafe", f"the fail-safe value of '{a.target}' must be a constant, not use '{sub.name}'",
-                             at=(a.loc.line, a.loc.col))
+                    self.err(
+                        None,
+                        "failsafe",
+                        f"the fail-safe value of '{a.target}' must be a constant, not use '{sub.name}'",
+                        at=(a.loc.line, a.loc.col),
+                    )
         missing = [c for c in commands if c not in {a.target for a in asg}]
         if missing:
             self.err(node, "failsafe", f"the fail-safe command must set every channel; missing: {', '.join(missing)}")
         return FailSafe(asg, self.loc(node))  # type: ignore[arg-type]
 
-    def properties(self, node: YNode | None, base: dict[str, Symbol], variables: tuple[Variable, ...],
-                   commands: tuple[str, ...], inputs: dict[str, Input], states: list[str]) -> tuple[Property, ...]:
+    def properties(
+        self,
+        node: YNode | None,
+        base: dict[str, Symbol],
+        variables: tuple[Variable, ...],
+        commands: tuple[str, ...],
+        inputs: dict[str, Input],
+        states: list[str],
+    ) -> tuple[Property, ...]:
         out = []
         syms = dict(base)
         syms.update({v.name: Symbol("var", v.type) for v in variables})
@@ -585,8 +749,7 @@ class _Builder:
         syms.update({s: Symbol("mode_const", MODE) for s in states})
         pre = {v.name: Symbol("pre", v.type) for v in variables}
         raw = {i.name: Symbol("raw", i.type) for i in inputs.values()}
-        allowed = {"id": True, "kind": True, "expr": True, "trigger": False, "within": False, "description": False,
-                   "expect": False}
+        allowed = KEYS["property"]
         ids: set[str] = set()
         for pn in self.seq(node, "properties"):
             m = self.keys(pn, allowed, "property")
@@ -598,13 +761,21 @@ class _Builder:
             ids.add(pid)
             kind = self.string(m.get("kind"), "kind")
             if kind not in PROPERTY_KINDS:
-                self.err(m.get("kind"), "property", f"property kind must be one of {', '.join(PROPERTY_KINDS)}",
-                         suggest(kind, PROPERTY_KINDS))
+                self.err(
+                    m.get("kind"),
+                    "property",
+                    f"property kind must be one of {', '.join(PROPERTY_KINDS)}",
+                    suggest(kind, PROPERTY_KINDS),
+                )
                 continue
             expect = self.string(m.get("expect"), "expect", "")
             if expect not in EXPECTS:
-                self.err(m.get("expect"), "property", f"expect must be one of {', '.join(e for e in EXPECTS if e)}",
-                         suggest(expect, EXPECTS))
+                self.err(
+                    m.get("expect"),
+                    "property",
+                    f"expect must be one of {', '.join(e for e in EXPECTS if e)}",
+                    suggest(expect, EXPECTS),
+                )
             scope = Scope(self.file, syms, pre=pre, raw=raw, what=f"property {pid}")
             e = self.expr(m.get("expr"), scope)
             if e is not None and e.ty != BOOL:
@@ -629,8 +800,11 @@ class _Builder:
                 self.err(pn, "property", f"'trigger'/'within' only apply to response properties ({pid} is {kind})")
             if e is None or (kind == "response" and trig is None):
                 continue
-            out.append(Property(pid, kind, e, self.string(m.get("description"), "description"), self.loc(pn),
-                                trig, within, expect))
+            out.append(
+                Property(
+                    pid, kind, e, self.string(m.get("description"), "description"), self.loc(pn), trig, within, expect
+                )
+            )
         return tuple(out)
 
 
@@ -641,8 +815,9 @@ def load(source: str | os.PathLike[str], *, name: str | None = None) -> Spec:
     (``name`` is then the file name used in diagnostics, default ``<spec>``).
     Raises :class:`SpecError` for every kind of invalid spec, and nothing else.
     """
-    if isinstance(source, os.PathLike) or (isinstance(source, str) and "\n" not in source and
-                                           len(source) < 4096 and source.endswith((".yaml", ".yml"))):
+    if isinstance(source, os.PathLike) or (
+        isinstance(source, str) and "\n" not in source and len(source) < 4096 and source.endswith((".yaml", ".yml"))
+    ):
         path = Path(source)
         try:
             data = path.read_bytes()
@@ -651,7 +826,9 @@ def load(source: str | os.PathLike[str], *, name: str | None = None) -> Spec:
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:
-            raise SpecError([Diagnostic(str(path), 1, 1, "encoding", f"spec is not UTF-8 text ({exc.reason})")]) from None
+            raise SpecError(
+                [Diagnostic(str(path), 1, 1, "encoding", f"spec is not UTF-8 text ({exc.reason})")]
+            ) from None
         file = name or str(path)
     else:
         text = str(source)

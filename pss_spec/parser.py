@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import TypedDict
 
 from .errors import Diagnostic, SpecLimitError, SpecSyntaxError
 from .expr import BinOp, Call, Compare, Cond, Const, Expr, Logic, Name, Neg, Not
@@ -51,6 +52,11 @@ class Source:
     """Where an expression string sits in the spec file (1-based line/col of its first char)."""
 
     file: str
+    line: int
+    col: int
+
+
+class _Pos(TypedDict):
     line: int
     col: int
 
@@ -147,7 +153,7 @@ class _Parser:
             raise self.error(t.pos, f"expected {text!r}, found {found}")
         return self.take()
 
-    def pos_of(self, tok: _Tok) -> dict[str, int]:
+    def pos_of(self, tok: _Tok) -> _Pos:
         line, col = self.where(tok.pos)
         return {"line": line, "col": col}
 
@@ -156,7 +162,11 @@ class _Parser:
         if self.depth > MAX_EXPR_DEPTH:
             line, col = self.where(self.tok.pos)
             raise SpecLimitError(
-                [Diagnostic(self.src.file, line, col, "limit", f"expression nested deeper than {MAX_EXPR_DEPTH} levels")]
+                [
+                    Diagnostic(
+                        self.src.file, line, col, "limit", f"expression nested deeper than {MAX_EXPR_DEPTH} levels"
+                    )
+                ]
             )
 
     # -- grammar ---------------------------------------------------------------------------

@@ -20,7 +20,6 @@ from .errors import Diagnostic, SpecTypeError, suggest
 from .expr import (
     BOOL,
     BUILTINS,
-    MODE,
     BinOp,
     Call,
     Compare,
@@ -64,11 +63,19 @@ class _Fail(Exception):
 
 
 def _is_bare_zero(e: Expr) -> bool:
-    return isinstance(e, Const) and e.ty is not None and e.ty.numeric and e.value == 0 and getattr(e, "_bare", True) and e.unit == "" and e.ty.unit.dimensionless
+    return (
+        isinstance(e, Const)
+        and e.ty is not None
+        and e.ty.numeric
+        and e.value == 0
+        and getattr(e, "_bare", True)
+        and e.unit == ""
+        and e.ty.unit.dimensionless
+    )
 
 
 def _exact(c: Const) -> Fraction:
-    if isinstance(c.value, bool) or isinstance(c.value, str):
+    if isinstance(c.value, (bool, str)):
         raise TypeError
     return Fraction(c.text) if c.text else Fraction(c.value)
 
@@ -131,8 +138,12 @@ class _Resolver(ExprVisitor[Expr]):
         r = self.visit(e)
         assert r.ty is not None
         if r.ty.base != "bool":
-            raise _Fail(e, "type", f"{ctx} needs a bool, but this is {r.ty}",
-                        "compare it explicitly, e.g. 'x > 0'" if r.ty.numeric else "")
+            raise _Fail(
+                e,
+                "type",
+                f"{ctx} needs a bool, but this is {r.ty}",
+                "compare it explicitly, e.g. 'x > 0'" if r.ty.numeric else "",
+            )
         return r
 
     def unify(self, node: Expr, a: Expr, b: Expr, ctx: str) -> tuple[Expr, Expr]:
@@ -173,6 +184,7 @@ class _Resolver(ExprVisitor[Expr]):
             assert a.ty is not None and b.ty is not None
             base = "int" if a.ty.base == b.ty.base == "int" else "real"
             return replace(e, lhs=a, rhs=b, ty=Type(base, a.ty.unit))  # type: ignore[arg-type]
+        assert a.ty is not None and b.ty is not None
         if e.op == "*":
             base = "int" if a.ty.base == b.ty.base == "int" else "real"
             return replace(e, lhs=a, rhs=b, ty=Type(base, a.ty.unit * b.ty.unit))  # type: ignore[arg-type]
@@ -185,12 +197,17 @@ class _Resolver(ExprVisitor[Expr]):
         if a.ty.numeric and b.ty.numeric:
             a, b = self.unify(e, a, b, "compares")
             return replace(e, lhs=a, rhs=b, ty=BOOL)
+        assert a.ty is not None and b.ty is not None
         if a.ty.base == b.ty.base and a.ty.base in ("bool", "mode"):
             if e.op not in ("==", "!="):
                 raise _Fail(e, "type", f"'{e.op}' is not defined on {a.ty.base} values")
             return replace(e, lhs=a, rhs=b, ty=BOOL)
-        raise _Fail(e, "type", f"compares {a.ty} with {b.ty}",
-                    "a bool is not a number: use it directly, or 'not x'" if "bool" in (a.ty.base, b.ty.base) else "")
+        raise _Fail(
+            e,
+            "type",
+            f"compares {a.ty} with {b.ty}",
+            "a bool is not a number: use it directly, or 'not x'" if "bool" in (a.ty.base, b.ty.base) else "",
+        )
 
     def visit_Logic(self, e: Logic) -> Expr:
         a = self.boolean(e.lhs, f"'{e.op}'")
@@ -207,6 +224,7 @@ class _Resolver(ExprVisitor[Expr]):
             assert a.ty is not None and b.ty is not None
             base = "int" if a.ty.base == b.ty.base == "int" else "real"
             return replace(e, cond=c, then=a, other=b, ty=Type(base, a.ty.unit))  # type: ignore[arg-type]
+        assert a.ty is not None and b.ty is not None
         if a.ty.base != b.ty.base:
             raise _Fail(e, "type", f"'if' branches have different types: {a.ty} and {b.ty}")
         return replace(e, cond=c, then=a, other=b, ty=a.ty)
@@ -215,8 +233,12 @@ class _Resolver(ExprVisitor[Expr]):
         if e.func in ("pre", "input"):
             return self.property_fn(e)
         if e.func not in BUILTINS:
-            raise _Fail(e, "unknown-function", f"unknown function '{e.func}'",
-                        suggest(e.func, [*BUILTINS, *(["pre", "input"] if self.scope.pre is not None else [])]))
+            raise _Fail(
+                e,
+                "unknown-function",
+                f"unknown function '{e.func}'",
+                suggest(e.func, [*BUILTINS, *(["pre", "input"] if self.scope.pre is not None else [])]),
+            )
         want = BUILTINS[e.func]
         if len(e.args) != want:
             raise _Fail(e, "arity", f"'{e.func}' takes {want} argument{'s' if want > 1 else ''}, got {len(e.args)}")
@@ -240,8 +262,12 @@ class _Resolver(ExprVisitor[Expr]):
                 base_unit = Unit(u.dims, Fraction(1), u.text)
                 arg = Convert(arg, scale, line=arg.line, col=arg.col, ty=Type("real", base_unit))
                 scale = Fraction(1)
-            half = Unit(tuple(d // 2 for d in u.dims), Fraction(isqrt(scale.numerator), isqrt(scale.denominator)),  # type: ignore[arg-type]
-                        f"sqrt({u.text})")
+            d0, d1, d2, d3 = (d // 2 for d in u.dims)
+            half = Unit(
+                (d0, d1, d2, d3),
+                Fraction(isqrt(scale.numerator), isqrt(scale.denominator)),
+                f"sqrt({u.text})",
+            )
             return replace(e, args=(arg,), ty=Type("real", half))
         # sin / cos
         if t0.unit.dims != (0, 0, 1, 0):

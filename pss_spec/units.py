@@ -52,7 +52,9 @@ class Unit:
 
     def describe(self) -> str:
         """The dimension in words, for error messages ('speed', 'length', ...)."""
-        return _DIM_WORDS.get(self.dims, "/".join(f"{n}^{e}" for n, e in zip(_DIM_NAMES, self.dims, strict=True) if e) or "dimensionless")
+        return _DIM_WORDS.get(
+            self.dims, "/".join(f"{n}^{e}" for n, e in zip(_DIM_NAMES, self.dims, strict=True) if e) or "dimensionless"
+        )
 
     def __str__(self) -> str:
         return self.text

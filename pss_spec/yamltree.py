@@ -55,16 +55,26 @@ class YNode:
 def _depth_check(text: str, file: str) -> None:
     """Refuse nesting deeper than MAX_DEPTH using the (iterative) scanner only."""
     depth = 0
-    starts = (yaml.BlockMappingStartToken, yaml.BlockSequenceStartToken, yaml.FlowMappingStartToken,
-              yaml.FlowSequenceStartToken)
+    starts = (
+        yaml.BlockMappingStartToken,
+        yaml.BlockSequenceStartToken,
+        yaml.FlowMappingStartToken,
+        yaml.FlowSequenceStartToken,
+    )
     ends = (yaml.BlockEndToken, yaml.FlowMappingEndToken, yaml.FlowSequenceEndToken)
     for tok in yaml.scan(text, Loader=_Loader):
         if isinstance(tok, starts):
             depth += 1
             if depth > MAX_DEPTH:
                 m = tok.start_mark
-                raise SpecLimitError([Diagnostic(file, m.line + 1, m.column + 1, "limit",
-                                                 f"YAML nested deeper than {MAX_DEPTH} levels")], text)
+                raise SpecLimitError(
+                    [
+                        Diagnostic(
+                            file, m.line + 1, m.column + 1, "limit", f"YAML nested deeper than {MAX_DEPTH} levels"
+                        )
+                    ],
+                    text,
+                )
         elif isinstance(tok, ends):
             depth -= 1
 
@@ -90,7 +100,9 @@ def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
             return int(s)
         except ValueError:
             m = node.start_mark
-            raise SpecSyntaxError([Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable integer {v!r}")], text) from None
+            raise SpecSyntaxError(
+                [Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable integer {v!r}")], text
+            ) from None
     # float
     s = v.replace("_", "").lower()
     if s in (".inf", "+.inf"):
@@ -105,7 +117,9 @@ def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
         return float(s)
     except ValueError:
         m = node.start_mark
-        raise SpecSyntaxError([Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable number {v!r}")], text) from None
+        raise SpecSyntaxError(
+            [Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable number {v!r}")], text
+        ) from None
 
 
 def parse_yaml(text: str, file: str) -> YNode:
@@ -121,7 +135,9 @@ def parse_yaml(text: str, file: str) -> YNode:
         msg = " ".join(x for x in (exc.context, exc.problem) if x) or "malformed YAML"
         raise SpecSyntaxError([Diagnostic(file, line, col, "yaml", msg)], text) from None
     except yaml.YAMLError as exc:
-        raise SpecSyntaxError([Diagnostic(file, 1, 1, "yaml", str(exc).splitlines()[0] if str(exc) else "malformed YAML")], text) from None
+        raise SpecSyntaxError(
+            [Diagnostic(file, 1, 1, "yaml", str(exc).splitlines()[0] if str(exc) else "malformed YAML")], text
+        ) from None
     except (UnicodeError, ValueError) as exc:
         raise SpecSyntaxError([Diagnostic(file, 1, 1, "yaml", f"unreadable text: {exc}")], text) from None
     if root is None:
@@ -146,7 +162,9 @@ def _convert(root: yaml.Node, file: str, text: str) -> YNode:
         if count > MAX_NODES:
             raise SpecLimitError([diag(node, "limit", f"more than {MAX_NODES} YAML nodes (alias expansion?)")], text)
         if depth > MAX_DEPTH:
-            raise SpecLimitError([diag(node, "limit", f"YAML nested deeper than {MAX_DEPTH} levels (recursive alias?)")], text)
+            raise SpecLimitError(
+                [diag(node, "limit", f"YAML nested deeper than {MAX_DEPTH} levels (recursive alias?)")], text
+            )
         m = node.start_mark
         line, col = m.line + 1, m.column + 1
         if isinstance(node, yaml.ScalarNode):
@@ -170,13 +188,19 @@ def _convert(root: yaml.Node, file: str, text: str) -> YNode:
             pending = []
             for knode, vnode in node.value:
                 if not isinstance(knode, yaml.ScalarNode) or knode.tag == "tag:yaml.org,2002:merge":
-                    raise SpecSyntaxError([diag(knode, "yaml-key", "keys must be plain names (no merge keys, lists or maps as keys)")], text)
+                    raise SpecSyntaxError(
+                        [diag(knode, "yaml-key", "keys must be plain names (no merge keys, lists or maps as keys)")],
+                        text,
+                    )
                 if knode.tag not in _SCALAR_TAGS:
-                    raise SpecSyntaxError([diag(knode, "yaml-tag", f"YAML tag {knode.tag!r} is not allowed in a spec")], text)
+                    raise SpecSyntaxError(
+                        [diag(knode, "yaml-tag", f"YAML tag {knode.tag!r} is not allowed in a spec")], text
+                    )
                 k = knode.value if knode.tag == "tag:yaml.org,2002:str" else str(_scalar(knode, file, text))
                 if k in seen:
-                    raise SpecSyntaxError([diag(knode, "duplicate-key",
-                                                f"duplicate key '{k}' (first at line {seen[k]})")], text)
+                    raise SpecSyntaxError(
+                        [diag(knode, "duplicate-key", f"duplicate key '{k}' (first at line {seen[k]})")], text
+                    )
                 seen[k] = knode.start_mark.line + 1
                 key_pos[k] = (knode.start_mark.line + 1, knode.start_mark.column + 1)
                 mapping[k] = None

@@ -28,11 +28,19 @@ def test_arbitrary_text(text):
     load_or_spec_error(text)
 
 
-yaml_scalars = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(allow_nan=True),
-                         st.text(max_size=30), st.sampled_from(["speed >= v_limit", "count + 1 tick", "z1", "u1",
-                                                                 "not reverse", "__import__('os')", "1e400"]))
-yaml_trees = st.recursive(yaml_scalars, lambda kids: st.one_of(
-    st.lists(kids, max_size=4), st.dictionaries(st.text(max_size=12), kids, max_size=5)), max_leaves=30)
+yaml_scalars = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(),
+    st.floats(allow_nan=True),
+    st.text(max_size=30),
+    st.sampled_from(["speed >= v_limit", "count + 1 tick", "z1", "u1", "not reverse", "__import__('os')", "1e400"]),
+)
+yaml_trees = st.recursive(
+    yaml_scalars,
+    lambda kids: st.one_of(st.lists(kids, max_size=4), st.dictionaries(st.text(max_size=12), kids, max_size=5)),
+    max_leaves=30,
+)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -41,8 +49,21 @@ def test_arbitrary_yaml_trees(tree):
     load_or_spec_error(yaml.safe_dump(tree, allow_unicode=True))
 
 
-SECTION_KEYS = ["parameters", "inputs", "derived", "variables", "states", "guards", "outputs", "rules",
-                "failsafe", "commands", "tick", "default_state", "properties"]
+SECTION_KEYS = [
+    "parameters",
+    "inputs",
+    "derived",
+    "variables",
+    "states",
+    "guards",
+    "outputs",
+    "rules",
+    "failsafe",
+    "commands",
+    "tick",
+    "default_state",
+    "properties",
+]
 
 
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])

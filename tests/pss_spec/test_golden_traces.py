@@ -8,8 +8,20 @@ import pss_spec
 
 SPEC = pss_spec.load(pss_spec.DEFAULT_SPEC)
 X_GOAL = 290.9
-BASE = {"x": 285.6, "y": -220.0, "yaw": 90.0, "vx": 0.0, "vy": 0.0, "vz": 0.0, "x_goal": X_GOAL, "gear": 1,
-        "throttle": 0.0, "brake": 0.0, "steer": 0.0, "reverse": False}
+BASE = {
+    "x": 285.6,
+    "y": -220.0,
+    "yaw": 90.0,
+    "vx": 0.0,
+    "vy": 0.0,
+    "vz": 0.0,
+    "x_goal": X_GOAL,
+    "gear": 1,
+    "throttle": 0.0,
+    "brake": 0.0,
+    "steer": 0.0,
+    "reverse": False,
+}
 
 
 def run(segments):
@@ -28,10 +40,10 @@ def modes(outs):
 def test_22_stalled_ticks_start_a_0_3_boost_for_11_ticks():
     outs = run([({}, 60)])
     thr = [o["throttle"] for o in outs]
-    assert thr[:21] == [0.0] * 21           # ticks 1..21: counting
-    assert thr[21:32] == [0.3] * 11         # ticks 22..32: boost (boot_step 1..11)
-    assert thr[32:53] == [0.0] * 21         # release resets the stall counter: 21 more ticks
-    assert thr[53] == 0.3                   # tick 54: the next boost
+    assert thr[:21] == [0.0] * 21  # ticks 1..21: counting
+    assert thr[21:32] == [0.3] * 11  # ticks 22..32: boost (boot_step 1..11)
+    assert thr[32:53] == [0.0] * 21  # release resets the stall counter: 21 more ticks
+    assert thr[53] == 0.3  # tick 54: the next boost
     assert modes(outs)[21] == "z3" and modes(outs)[20] == "z1"
 
 
@@ -94,11 +106,24 @@ def test_failsafe_holds_state_and_brakes():
     for _ in range(5):
         it.step(BASE)
     before = it.snapshot()
-    for bad in ({"vx": math.nan}, {"x": math.inf}, {"throttle": 1.5}, {"gear": 1.5}, {"reverse": 2},
-                {"steer": -1.01}, {"yaw": "north"}):
+    for bad in (
+        {"vx": math.nan},
+        {"x": math.inf},
+        {"throttle": 1.5},
+        {"gear": 1.5},
+        {"reverse": 2},
+        {"steer": -1.01},
+        {"yaw": "north"},
+    ):
         out = it.step({**BASE, **bad})
-        assert out == {"throttle": 0.0, "brake": 1.0, "steer": 0.0, "reverse": False, "mode": "failsafe",
-                       "failsafe": True}, bad
+        assert out == {
+            "throttle": 0.0,
+            "brake": 1.0,
+            "steer": 0.0,
+            "reverse": False,
+            "mode": "failsafe",
+            "failsafe": True,
+        }, bad
         assert it.snapshot() == before
     assert it.step(BASE)["failsafe"] is False
     assert it.state["stop_count"] == before["stop_count"] + 1

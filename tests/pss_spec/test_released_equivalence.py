@@ -21,8 +21,19 @@ SPEC = pss_spec.load(pss_spec.DEFAULT_SPEC)
 X_GOAL = 290.9
 
 NEAR = {
-    "x": ([X_GOAL, X_GOAL + 0.074, X_GOAL - 0.0749, X_GOAL + 0.075, X_GOAL - 0.076, X_GOAL + 0.5,
-               X_GOAL - 5.3, 280.0, 285.6]),
+    "x": (
+        [
+            X_GOAL,
+            X_GOAL + 0.074,
+            X_GOAL - 0.0749,
+            X_GOAL + 0.075,
+            X_GOAL - 0.076,
+            X_GOAL + 0.5,
+            X_GOAL - 5.3,
+            280.0,
+            285.6,
+        ]
+    ),
     "y": ([-239.4, -239.41, -239.39, -240.5, -235.0, -210.0]),
     "yaw": ([0.0, 9.99, 10.0, -10.0, 170.0, 170.01, -179.5, 180.0, 90.0, -90.0, 45.0]),
     "vx": ([0.0, 7.5 / 3.6, 7.5 / 3.6 - 1e-9, 2.0 / 3.6, 2.0 / 3.6 + 1e-9, 0.3, -1.0, 3.0]),
@@ -47,10 +58,23 @@ def run_both(trace: list[tuple[dict, int]]) -> None:
         for _ in range(n):
             full = dict(inp, x_goal=X_GOAL)
             got = interp.step(full)
-            want = oracle.step(inp["x"], inp["y"], inp["yaw"], inp["vx"], inp["vy"], inp["vz"], X_GOAL,
-                               inp["gear"], Control(inp["throttle"], inp["brake"], inp["steer"], inp["reverse"]))
+            want = oracle.step(
+                inp["x"],
+                inp["y"],
+                inp["yaw"],
+                inp["vx"],
+                inp["vy"],
+                inp["vz"],
+                X_GOAL,
+                inp["gear"],
+                Control(inp["throttle"], inp["brake"], inp["steer"], inp["reverse"]),
+            )
             assert (got["throttle"], got["brake"], got["steer"], got["reverse"]) == (
-                want.throttle, want.brake, want.steer, want.reverse), f"tick {t}: {full}"
+                want.throttle,
+                want.brake,
+                want.steer,
+                want.reverse,
+            ), f"tick {t}: {full}"
             assert got["failsafe"] is False
             t += 1
     # the discrete state matches too
@@ -70,13 +94,23 @@ def test_matches_released_on_long_uniform_random_traces():
     for _ in range(5):
         trace = []
         for _ in range(400):
-            seg = {k: rng.choice(NEAR[k]) if k != "reverse" else rng.random() < 0.5
-                   for k in keys} if rng.random() < 0.5 else {
-                "x": rng.uniform(270, 300), "y": rng.uniform(-242, -180), "yaw": rng.uniform(-180, 180),
-                "vx": rng.uniform(-3, 3), "vy": rng.uniform(-3, 3), "vz": rng.uniform(-0.05, 0.05),
-                "gear": rng.choice([-1, 0, 1, 1, 2]), "throttle": rng.uniform(0, 1),
-                "brake": rng.choice([0.0, rng.uniform(0, 1)]), "steer": rng.uniform(-1, 1),
-                "reverse": rng.random() < 0.5}
+            seg = (
+                {k: rng.choice(NEAR[k]) if k != "reverse" else rng.random() < 0.5 for k in keys}
+                if rng.random() < 0.5
+                else {
+                    "x": rng.uniform(270, 300),
+                    "y": rng.uniform(-242, -180),
+                    "yaw": rng.uniform(-180, 180),
+                    "vx": rng.uniform(-3, 3),
+                    "vy": rng.uniform(-3, 3),
+                    "vz": rng.uniform(-0.05, 0.05),
+                    "gear": rng.choice([-1, 0, 1, 1, 2]),
+                    "throttle": rng.uniform(0, 1),
+                    "brake": rng.choice([0.0, rng.uniform(0, 1)]),
+                    "steer": rng.uniform(-1, 1),
+                    "reverse": rng.random() < 0.5,
+                }
+            )
             trace.append((seg, rng.randint(1, 30)))
         run_both(trace)
 
@@ -84,5 +118,23 @@ def test_matches_released_on_long_uniform_random_traces():
 @pytest.mark.parametrize("speed_kmh", [7.5, 7.5 - 1e-12, 2.0, math.nextafter(2.0, 0)])
 def test_speed_thresholds_bit_exact(speed_kmh):
     vx = speed_kmh / 3.6
-    run_both([({"x": 285.6, "y": -220.0, "yaw": 90.0, "vx": vx, "vy": 0.0, "vz": 0.0, "gear": 1,
-                "throttle": 0.4, "brake": 0.0, "steer": 0.0, "reverse": False}, 30)])
+    run_both(
+        [
+            (
+                {
+                    "x": 285.6,
+                    "y": -220.0,
+                    "yaw": 90.0,
+                    "vx": vx,
+                    "vy": 0.0,
+                    "vz": 0.0,
+                    "gear": 1,
+                    "throttle": 0.4,
+                    "brake": 0.0,
+                    "steer": 0.0,
+                    "reverse": False,
+                },
+                30,
+            )
+        ]
+    )
