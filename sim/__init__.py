@@ -9,6 +9,7 @@ poses, seeds), `batch`/`runner` (vectorised closed loop), `shield` (PSS runtime 
 
 from sim.batch import BatchWorld, Observation
 from sim.bev import BevConfig, render_bev
+from sim.env import ENV_ID, PSSParkingEnv
 from sim.evaluate import EvalConfig, EvalRun, evaluate
 from sim.expert import ExpertConfig, ExpertPolicy
 from sim.geometry import points_in_rects, rect_corners, rects_overlap
@@ -24,6 +25,7 @@ from sim.world import Footprint, Layout, LotMap, Obstacles, load_lot, make_layou
 __all__ = [
     "COLUMNS",
     "COMMAND_DTYPE",
+    "ENV_ID",
     "OUTCOMES",
     "STATE_DTYPE",
     "Attempt",
@@ -43,6 +45,7 @@ __all__ = [
     "Observation",
     "Obstacles",
     "Outcome",
+    "PSSParkingEnv",
     "Path",
     "PlannerConfig",
     "PlanningFailed",

@@ -22,7 +22,7 @@ from sim.judge import JudgeConfig, JudgeState, judge_frame, new_judge
 from sim.shield import ShieldAdapter
 from sim.vehicle import VehicleParams, new_commands, new_states, step, velocity_world
 
-__all__ = ["BatchPolicy", "BatchResult", "SimConfig", "run_batch"]
+__all__ = ["BatchLoop", "BatchPolicy", "BatchResult", "SimConfig", "run_batch"]
 
 
 @dataclass(frozen=True)
@@ -68,6 +68,87 @@ def _teleport(st, world: BatchWorld, mask: np.ndarray) -> None:
         st[f][mask] = 0
 
 
+class BatchLoop:
+    """The closed loop split at the decision point, so a caller (the batch runner, the
+    gymnasium env) can supply the nominal command between `begin` and `end`."""
+
+    def __init__(self, world: BatchWorld, shield: ShieldAdapter | None = None,
+                 cfg: SimConfig | None = None, *, record_traj: bool = False) -> None:
+        self.world, self.shield, self.cfg = world, shield, cfg or SimConfig()
+        n = world.n
+        self.st = new_states(n)
+        _teleport(self.st, world, np.ones(n, bool))
+        self.applied = new_commands(n)  # acts during the next physics tick
+        self.held = new_commands(n)
+        self.reported = new_commands(n)
+        self.held_differs = np.zeros(n, bool)
+        self.mode = np.zeros(n, np.int64)
+        self.failsafe = np.zeros(n, bool)
+        self.js = new_judge(n)
+        self.overrides = np.zeros(n, np.int64)
+        self.t_inf = np.zeros(n)
+        self.c_inf = np.zeros(n, np.int64)
+        self.s = 0  # agent step of the current iteration
+        self.running = np.ones(n, bool)
+        self.obs_prev = _observe(self.st, self.cfg.vehicle, world, -1)
+        self.record_traj = record_traj
+        self.traj: list[np.ndarray] = []
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.js.done.all()) or self.s > self.cfg.judge.timeout_frames
+
+    def begin(self) -> bool:
+        """Physics tick and hold handling of step `s`; True when a decision is due now."""
+        cfg = self.cfg
+        self.running = ~self.js.done
+        step(self.st, self.applied, cfg.vehicle, active=self.running)
+        self.reported = self.applied.copy()
+        if self.s < cfg.hold_ticks:
+            _teleport(self.st, self.world, self.running)
+            self.applied = new_commands(self.world.n)
+            return False
+        if (self.s - cfg.hold_ticks) % cfg.decision_period_ticks == 0:
+            return True
+        self.applied = self.held.copy()
+        return False
+
+    def decide(self, nominal: np.ndarray, lanes: np.ndarray, infer_s: float = 0.0) -> np.ndarray:
+        """Apply the nominal commands of `lanes` through the shield; returns the commands."""
+        self.t_inf[lanes] += infer_s / max(1, lanes.size)
+        self.c_inf[lanes] += 1
+        cmd = self.held.copy()
+        cmd[lanes] = nominal
+        if self.shield is not None:
+            shielded, m, fs = self.shield.step(_shield_inputs(self.obs_prev, cmd.copy()))
+            cmd[lanes] = shielded[lanes]
+            self.mode[lanes] = m[lanes]
+            self.failsafe[lanes] = fs[lanes]
+            self.held_differs[lanes] = _differs(shielded[lanes], nominal)
+        self.held = cmd
+        self.applied = cmd.copy()
+        return cmd[lanes]
+
+    def end(self) -> None:
+        """Judge frame s + 1 and the observation for the next iteration."""
+        cfg, st, w = self.cfg, self.st, self.world
+        if self.s >= cfg.hold_ticks:
+            self.overrides += self.running & self.held_differs
+        vx, vy = velocity_world(st, cfg.vehicle)
+        judge_frame(
+            self.js, cfg.judge, x=st["x"], y=st["y"], yaw_deg=np.rad2deg(st["yaw"]),
+            speed_kmh=3.6 * np.hypot(vx, vy), ctrl_throttle=self.reported["throttle"],
+            ctrl_reverse=self.reported["reverse"],
+            collided=w.collides(st["x"], st["y"], st["yaw"], cfg.vehicle),
+            out_of_bounds=w.out_of_bounds(st["x"], st["y"]),
+            free_xy=w.free_xy, free_valid=w.free_valid, free_is_target=w.free_is_target,
+            active=self.running)
+        if self.record_traj:
+            self.traj.append(np.stack([st["x"], st["y"], st["yaw"]], axis=1))
+        self.obs_prev = _observe(st, cfg.vehicle, w, self.s)
+        self.s += 1
+
+
 def run_batch(
     world: BatchWorld,
     policy: BatchPolicy,
@@ -79,75 +160,29 @@ def run_batch(
     on_tick: Callable[[int, int], None] | None = None,
 ) -> BatchResult:
     """Run every lane of `world` from its start pose to the judge's verdict."""
-    cfg = cfg or SimConfig()
-    p = cfg.vehicle
-    n = world.n
-    lanes_all = np.arange(n)
-    st = new_states(n)
-    _teleport(st, world, np.ones(n, bool))
-    applied = new_commands(n)  # acts during the next physics tick
-    held = new_commands(n)
-    held_differs = np.zeros(n, bool)
-    mode = np.zeros(n, np.int64)
-    js = new_judge(n)
-    overrides = np.zeros(n, np.int64)
-    t_inf = np.zeros(n)
-    c_inf = np.zeros(n, np.int64)
-    traj: list[np.ndarray] = []
+    loop = BatchLoop(world, shield, cfg, record_traj=record_traj)
     decisions: list[dict[str, np.ndarray]] = []
-    policy.reset(world, lanes_all)
-    obs_prev = _observe(st, p, world, -1)
-    max_steps = cfg.judge.timeout_frames + 1
-    for s in range(max_steps):
-        running = ~js.done
-        if not running.any():
-            break
-        step(st, applied, p, active=running)
-        reported = applied.copy()
-        if s < cfg.hold_ticks:
-            _teleport(st, world, running)
-            applied = new_commands(n)
-        elif (s - cfg.hold_ticks) % cfg.decision_period_ticks == 0:
-            lanes = np.nonzero(running)[0]
+    policy.reset(world, np.arange(world.n))
+    while not loop.finished:
+        if loop.begin():
+            lanes = np.nonzero(loop.running)[0]
+            obs = loop.obs_prev
             t0 = time.perf_counter()
-            nominal = policy.act(obs_prev, lanes)
+            nominal = policy.act(obs, lanes)
             dt_inf = time.perf_counter() - t0
-            t_inf[lanes] += dt_inf / max(1, lanes.size)
-            c_inf[lanes] += 1
-            cmd = held.copy()
-            cmd[lanes] = nominal
-            if shield is not None:
-                full_nominal = cmd.copy()
-                shielded, m, _ = shield.step(_shield_inputs(obs_prev, full_nominal))
-                cmd[lanes] = shielded[lanes]
-                mode[lanes] = m[lanes]
-                held_differs[lanes] = _differs(shielded[lanes], nominal)
+            cmd = loop.decide(nominal, lanes, dt_inf)
             if record_decisions:
-                decisions.append({"step": np.full(lanes.size, s), "lane": lanes,
-                                  "nominal": nominal, "command": cmd[lanes].copy(),
-                                  "mode": mode[lanes].copy()})
-            held = cmd
-            applied = held.copy()
-        else:
-            applied = held.copy()
-        if s >= cfg.hold_ticks:
-            overrides += running & held_differs
-        vx, vy = velocity_world(st, p)
-        judge_frame(
-            js, cfg.judge, x=st["x"], y=st["y"], yaw_deg=np.rad2deg(st["yaw"]),
-            speed_kmh=3.6 * np.hypot(vx, vy), ctrl_throttle=reported["throttle"],
-            ctrl_reverse=reported["reverse"],
-            collided=world.collides(st["x"], st["y"], st["yaw"], p),
-            out_of_bounds=world.out_of_bounds(st["x"], st["y"]),
-            free_xy=world.free_xy, free_valid=world.free_valid,
-            free_is_target=world.free_is_target, active=running)
-        if record_traj:
-            traj.append(np.stack([st["x"], st["y"], st["yaw"]], axis=1))
-        obs_prev = _observe(st, p, world, s)
+                decisions.append({
+                    "step": np.full(lanes.size, loop.s), "lane": lanes,
+                    "x": obs.x[lanes], "y": obs.y[lanes], "yaw": obs.yaw[lanes],
+                    "v": obs.v_long[lanes], "target_point": obs.target_point[lanes],
+                    "ego_motion": obs.ego_motion[lanes], "nominal": nominal,
+                    "command": cmd, "mode": loop.mode[lanes].copy()})
+        loop.end()
         if on_tick is not None:
-            on_tick(s, int(js.done.sum()))
-    return BatchResult(world, js, st.copy(), overrides, t_inf, c_inf,
-                       np.stack(traj) if record_traj else None,
+            on_tick(loop.s, int(loop.js.done.sum()))
+    return BatchResult(world, loop.js, loop.st.copy(), loop.overrides, loop.t_inf, loop.c_inf,
+                       np.stack(loop.traj) if record_traj else None,
                        decisions if record_decisions else None)
 
 

@@ -101,10 +101,8 @@ class LotMap:
 
 def load_lot(path: str | Path | None = None) -> LotMap:
     """Load a lot map file; `None` loads the packaged Town04 replica."""
-    if path is None:
-        text = resources.files("sim.data").joinpath(DEFAULT_LOT).read_text()
-    else:
-        text = Path(path).read_text()
+    src = resources.files("sim.data").joinpath(DEFAULT_LOT) if path is None else Path(path)
+    text = src.read_text()
     raw: dict[str, Any] = yaml.safe_load(text)
     rows_x = [float(v) for v in raw["rows_x_m"]]
     slots_y = [float(v) for v in raw["slots_y_m"]]

@@ -1,0 +1,64 @@
+"""The shield path: runs only where the PSS runtimes import (skips with the reason)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.evaluate import EvalConfig, evaluate
+from sim.expert import ExpertPolicy
+from sim.judge import Outcome
+from sim.shield import ShieldAdapter, ShieldUnavailable
+
+
+def _adapter(n: int, backend: str = "auto") -> ShieldAdapter:
+    try:
+        return ShieldAdapter("default", n, backend)
+    except ShieldUnavailable as exc:
+        pytest.skip(f"shield runtime not available: {exc}")
+
+
+def _inputs(n, **kw):
+    base = {"x": 285.6, "y": -230.0, "yaw": 90.0, "vx": 0.0, "vy": 0.0, "vz": 0.0,
+            "x_goal": 290.9, "gear": 0, "throttle": 0.0, "brake": 0.0, "steer": 0.0,
+            "reverse": False}
+    base.update(kw)
+    return {k: np.full(n, v) for k, v in base.items()}
+
+
+def test_gear_rule_and_speed_limit():
+    sh = _adapter(2)
+    cmd, mode, fs = sh.step(_inputs(2))
+    assert cmd["throttle"].tolist() == [0.5, 0.5]  # R0: gear 0 -> throttle 0.5
+    inp = _inputs(2, gear=1, throttle=0.4, vy=2.5)  # 9 km/h >= 7.5 km/h
+    cmd, mode, fs = sh.step(inp)
+    assert cmd["throttle"].tolist() == [0.0, 0.0]
+    assert mode.shape == (2,) and not fs.any()
+
+
+def test_backends_agree():
+    try:
+        a = ShieldAdapter("default", 3, "codegen")
+    except ShieldUnavailable as exc:
+        pytest.skip(f"pss_codegen not available: {exc}")
+    b = _adapter(3, "interpreter")
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        inp = _inputs(3, gear=1)
+        inp["throttle"] = rng.uniform(0, 0.5, 3)
+        inp["vy"] = rng.uniform(-3, 3, 3)
+        inp["x"] = rng.uniform(289.0, 291.0, 3)
+        ca, ma, _ = a.step(inp)
+        cb, mb, _ = b.step(inp)
+        assert ca.tolist() == cb.tolist()
+        assert [a.modes[i] for i in ma] == [b.modes[i] for i in mb]
+
+
+@pytest.mark.parametrize("reset", [True, False])
+def test_expert_with_shield_parks(reset):
+    _adapter(1)
+    run = evaluate(ExpertPolicy, EvalConfig(rounds=1, tasks=3, poses=(0, 4), shield="default",
+                                            reset_shield_per_attempt=reset, progress=False))
+    assert run.mode == ("batch" if reset else "sequential")
+    assert all(r.outcome == Outcome.TARGET_SUCCESS for r in run.records)
+    assert all(r.overrides > 0 for r in run.records)  # at least the gear rule fires
