@@ -212,6 +212,43 @@ class _Builder:
             self.err(node, "unit", f"{what}: {exc}")
             return DIMENSIONLESS
 
+    def positions(self, node: YNode, value: str) -> tuple[tuple[int, int], ...] | None:
+        """Exact source positions of a multi-line scalar's characters (folding undone)."""
+        if node.style not in ("|", ">") and "\n" not in value and not self.lines_after(node):
+            return None
+        lines = self.text.splitlines()
+        li, ci = (
+            (node.line, 0) if node.style in ("|", ">") else (node.line - 1, node.col - 1 + (1 if node.quoted else 0))
+        )
+        out: list[tuple[int, int]] = []
+        for ch in value:
+            while li < len(lines):
+                src = lines[li]
+                if ci >= len(src):
+                    li, ci = li + 1, 0
+                    if ch in " \n":
+                        out.append((li, len(src) + 1))
+                        break
+                    continue
+                if src[ci] == ch:
+                    out.append((li + 1, ci + 1))
+                    ci += 1
+                    break
+                ci += 1
+            else:
+                out.append(out[-1] if out else (node.line, node.col))
+        return tuple(out) if out else None
+
+    def lines_after(self, node: YNode) -> bool:
+        """Whether a plain/quoted scalar continues past its first line in the source."""
+        if node.style in ("|", ">"):
+            return True
+        lines = self.text.splitlines()
+        if not 1 <= node.line <= len(lines):
+            return False
+        rest = lines[node.line - 1][node.col - 1 :]
+        return isinstance(node.value, str) and bool(node.value) and node.value not in rest
+
     def expr(self, node: YNode | None, scope: Scope) -> Expr | None:
         if node is None:
             return None
@@ -225,7 +262,7 @@ class _Builder:
         else:
             self.err(node, "structure", f"{scope.what} must be an expression string")
             return None
-        src = Source(self.file, node.line, node.col + (1 if node.quoted else 0))
+        src = Source(self.file, node.line, node.col + (1 if node.quoted else 0), self.positions(node, text))
         try:
             parsed = parse_expr(text, src)
         except SpecError as exc:

@@ -54,6 +54,8 @@ class Source:
     file: str
     line: int
     col: int
+    #: optional exact (line, col) of each character of the text (multi-line YAML scalars)
+    positions: tuple[tuple[int, int], ...] | None = None
 
 
 class _Pos(TypedDict):
@@ -79,6 +81,8 @@ class _Parser:
 
     # -- positions -------------------------------------------------------------------------
     def where(self, pos: int) -> tuple[int, int]:
+        if self.src.positions:
+            return self.src.positions[min(pos, len(self.src.positions) - 1)]
         before = self.text[:pos]
         nl = before.count("\n")
         if nl == 0:

@@ -46,6 +46,7 @@ class YNode:
     line: int
     col: int
     quoted: bool = False
+    style: str = ""  # the scalar style: '', "'", '"', '|' or '>'
     key_pos: dict[str, tuple[int, int]] | None = None  # for maps: each key's own position
 
     def get(self, key: str) -> YNode | None:
@@ -170,7 +171,7 @@ def _convert(root: yaml.Node, file: str, text: str) -> YNode:
         if isinstance(node, yaml.ScalarNode):
             if node.tag not in _SCALAR_TAGS:
                 raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)
-            yn = YNode(_scalar(node, file, text), line, col, node.style in ("'", '"'))
+            yn = YNode(_scalar(node, file, text), line, col, node.style in ("'", '"'), node.style or "")
         elif isinstance(node, yaml.SequenceNode):
             if node.tag != _SEQ_TAG:
                 raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)

@@ -17,7 +17,8 @@ def load_or_spec_error(text: str) -> None:
     except SpecError as exc:
         assert exc.diagnostics, "a SpecError always carries a diagnostic"
         assert all(d.line >= 1 and d.col >= 1 for d in exc.diagnostics)
-        assert str(exc).startswith("fuzz.yaml:")
+        # a one-line str ending in .yaml/.yml is read as a path (documented in load())
+        assert str(exc).startswith("fuzz.yaml:") or exc.first.code == "io"
     else:
         assert isinstance(spec, pss_spec.Spec)
 
