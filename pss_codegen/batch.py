@@ -1,0 +1,313 @@
+"""The batch generator: a spec -> a numpy module stepping n shields at once.
+
+``BatchShield(n).step(arrays)`` evaluates every expression on whole lanes and writes
+assignments through masks (``np.copyto(dst, value, where=mask)``), so lane i computes exactly
+what ``Shield.step`` computes on element i. The root mask is the lanes whose inputs and
+derived signals are valid; the other lanes get the fail-safe command and keep their state.
+"""
+
+from __future__ import annotations
+
+import json
+import textwrap
+from pathlib import Path
+
+from pss_spec.expr import Name
+from pss_spec.model import Apply, Assign, If, Spec, Stmt
+
+from .emit import GENERATOR_VERSION, LINE_LENGTH, Names, Writer, clean, display_path, docstring, free_names, literal
+from .npexpr import PREC_AND, NpExpr, paren
+
+__all__ = ["generate_batch"]
+
+_DTYPE = {"real": "np.float64", "int": "np.int64", "bool": "np.bool_"}
+
+
+class _Batch:
+    def __init__(self, spec: Spec, path: str | None) -> None:
+        self.spec = spec
+        self.names = Names(spec)
+        self.path = path if path is not None else display_path(spec.file)
+        self.base = Path(self.path).name if not self.path.startswith("<") else self.path
+        self.w = Writer()
+        self.guard_args = {g.name: free_names([g.expr], spec) for g in spec.guards}
+        self.expr = NpExpr(self._name, spec.modes)
+        self.masks = 0
+
+    def _name(self, e: Name) -> str:
+        py = self.names[e.name]
+        if e.kind == "guard":
+            return f"{py}({', '.join(self.names[a] for a in self.guard_args[e.name])})"
+        return py
+
+    def at(self, line: int) -> str:
+        return f"# {self.base}:{line}"
+
+    def render(self, e: object) -> str:
+        return self.expr.render(e)  # type: ignore[arg-type]
+
+    def new_mask(self) -> str:
+        self.masks += 1
+        return f"_m{self.masks}"
+
+    def header(self) -> None:
+        s, w = self.spec, self.w
+        w('"""Batch (numpy) runtime of the PSS spec ' + f"'{s.name}' {s.version}" + ".")
+        w()
+        w("generated: edit the spec, not this file")
+        w(f"source:    {self.path}")
+        w(f"sha256:    {s.sha256}")
+        w(f"generator: pss_codegen {GENERATOR_VERSION}")
+        w()
+        desc = clean(s.description).replace("\\", "/").replace('"', "'")
+        if desc:
+            w.lines.extend(textwrap.wrap(desc, LINE_LENGTH - 4))
+            w()
+        w("``BatchShield(n)`` steps n independent shields at once: lane i of every output equals")
+        w("what the scalar ``Shield.step`` returns for element i of every input array (bit for bit).")
+        w("``step(arrays)`` takes one array (or scalar, broadcast) per name in ``INPUTS``; a missing")
+        w("or unknown name raises :class:`InputNameError`. Lanes with NaN, infinite, out-of-range,")
+        w("non-integral (int) or non-0/1 (bool) inputs, or a non-finite derived signal, get the")
+        w("fail-safe command, mode index ``MODES.index(\"failsafe\")`` and ``failsafe`` True, and keep")
+        w("their discrete state. ``mode`` is an int8 array of indices into ``MODES``. Counters are")
+        w("int64 (a Python int in the scalar shield).")
+        w('"""')
+        w()
+        w("from __future__ import annotations")
+        w()
+        w("from collections.abc import Mapping")
+        w("from typing import Any")
+        w()
+        w("import numpy as np")
+        w()
+        w('__all__ = ["INPUTS", "MODES", "OUTPUTS", "PARAMETERS", "VARIABLES", "BatchShield", "InputNameError"]')
+        w()
+        w(f"SPEC_NAME = {json.dumps(s.name)}")
+        w(f"SPEC_VERSION = {json.dumps(s.version)}")
+        w(f'SPEC_FILE = "{self.path}"')
+        w(f'SPEC_SHA256 = "{s.sha256}"')
+        w(f'GENERATOR = "pss_codegen {GENERATOR_VERSION}"')
+        w.blank()
+        w.section("parameters")
+        for p in s.parameters:
+            unit = "" if p.unit.dimensionless else f" [{p.unit}]"
+            w.comment(f"{p.description}{unit} ({self.base}:{p.loc.line})")
+            w(f"{self.names[p.name]} = {literal(p.value)}" + (f"  # {p.unit}" if unit else ""))
+        w.blank()
+        w.seq("INPUTS: tuple[str, ...] = ", [literal(i.name) for i in s.inputs])
+        w.seq("OUTPUTS: tuple[str, ...] = ", [literal(o) for o in [*s.commands, "mode", "failsafe"]])
+        w.seq("COMMANDS: tuple[str, ...] = ", [literal(c) for c in s.commands])
+        w.seq("MODES: tuple[str, ...] = ", [literal(m) for m in s.modes])
+        w.seq("VARIABLES: tuple[str, ...] = ", [literal(v.name) for v in s.variables])
+        w.seq("PARAMETERS: dict[str, float | int | bool] = ",
+              [f'"{p.name}": {self.names[p.name]}' for p in s.parameters], 0, "{}")
+        mdt = "np.int8" if len(s.modes) < 128 else "np.int16"
+        w(f"MODE_DTYPE = {mdt}")
+
+    def support(self) -> None:
+        w = self.w
+        w.blank(2)
+        w("class InputNameError(KeyError):")
+        w('"""``step`` was called with a missing or unknown input name."""', 1)
+        w()
+        w("def __str__(self) -> str:", 1)
+        w('return str(self.args[0]) if self.args else "input name error"', 2)
+        w.blank(2)
+        w("def _input_name_error(arrays: Mapping[str, Any]) -> InputNameError:")
+        w("missing = [n for n in INPUTS if n not in arrays]", 1)
+        w("unknown = sorted(k for k in arrays if k not in INPUTS)", 1)
+        w("parts = []", 1)
+        w("if missing:", 1)
+        w("""parts.append(f"missing input(s) {', '.join(map(repr, missing))}")""", 2)
+        w("if unknown:", 1)
+        w("""parts.append(f"unknown input(s) {', '.join(map(repr, unknown))}")""", 2)
+        w("""return InputNameError(f"{'; '.join(parts)}; expected exactly: {', '.join(INPUTS)}")""", 1)
+        w.blank(2)
+        w("def _lanes(a: Any, n: int) -> np.ndarray:")
+        w("a = np.asarray(a)", 1)
+        w("return a if a.shape == (n,) else np.broadcast_to(a, (n,))", 1)
+        w.blank(2)
+        w("def _real(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:")
+        w('"""A real input as float64 lanes, and where it is finite and within [lo, hi]."""', 1)
+        w("v = _lanes(a, n)", 1)
+        w("if v.dtype != np.float64:", 1)
+        w("v = v.astype(np.float64)", 2)
+        w("ok = v >= lo", 1)
+        w("ok &= v <= hi", 1)
+        w("return v, ok", 1)
+        w.blank(2)
+        w("def _int(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:")
+        w('"""An int input as int64 lanes, and where it is integral and within [lo, hi]."""', 1)
+        w("v = _lanes(a, n)", 1)
+        w('if v.dtype.kind in "iub":', 1)
+        w("v = v.astype(np.int64)", 2)
+        w("ok = v >= lo", 2)
+        w("ok &= v <= hi", 2)
+        w("return v, ok", 2)
+        w("f = v.astype(np.float64)", 1)
+        w("ok = f >= lo", 1)
+        w("ok &= f <= hi", 1)
+        w("ok &= f == np.trunc(f)", 1)
+        w("return np.where(ok, f, 0.0).astype(np.int64), ok", 1)
+        w.blank(2)
+        w("def _bool(a: Any, n: int) -> tuple[np.ndarray, np.ndarray]:")
+        w('"""A bool input as bool lanes, and where it is a bool or a number equal to 0 or 1."""', 1)
+        w("v = _lanes(a, n)", 1)
+        w('if v.dtype.kind == "b":', 1)
+        w("return v, np.ones(n, dtype=np.bool_)", 2)
+        w("one = v == 1", 1)
+        w("return one, one | (v == 0)", 1)
+        w.blank(2)
+        w("def _sin_deg(a: Any) -> Any:")
+        w("return np.sin(np.radians(a))", 1)
+        w.blank(2)
+        w("def _cos_deg(a: Any) -> Any:")
+        w("return np.cos(np.radians(a))", 1)
+        if self.spec.guards:
+            w.blank(2)
+            w.section("guards")
+        for g in self.spec.guards:
+            w.blank(2)
+            args = ", ".join(f"{self.names[a]}: Any" for a in self.guard_args[g.name])
+            w(self.at(g.loc.line))
+            w(f"def {self.names[g.name]}({args}) -> Any:")
+            w.lines.extend(docstring(g.description or g.name, "    "))
+            w(f"return {self.render(g.expr)}", 1)
+
+    def shield(self) -> None:
+        w, s = self.w, self.spec
+        w.blank(2)
+        w("class BatchShield:")
+        w(f'"""n shields of \'{s.name}\' stepped together; see the module docstring."""', 1)
+        w()
+        for k in ("INPUTS", "OUTPUTS", "COMMANDS", "PARAMETERS", "MODES", "VARIABLES"):
+            w(f"{k} = {k}", 1)
+        w()
+        w("def __init__(self, n: int) -> None:", 1)
+        w("self.n = int(n)", 2)
+        w("self.reset()", 2)
+        w()
+        w("def reset(self, mask: Any = None) -> None:", 1)
+        w('"""Return the lanes in ``mask`` (all lanes when None) to the initial state."""', 2)
+        w("if mask is None:", 2)
+        for v in s.variables:
+            dt = _DTYPE[v.type.base]
+            w(f"self.{self.names[v.name]} = np.full(self.n, {literal(v.init)}, dtype={dt})", 3, self.at(v.loc.line))
+        if not s.variables:
+            w("return", 3)
+        w("else:", 2)
+        w("m = _lanes(np.asarray(mask, dtype=np.bool_), self.n)", 3)
+        for v in s.variables:
+            w(f"self.{self.names[v.name]}[m] = {literal(v.init)}", 3)
+        w()
+        w("def snapshot(self) -> dict[str, np.ndarray]:", 1)
+        w('"""A copy of the whole discrete state, one array per name in ``VARIABLES``."""', 2)
+        w.seq("return ", [f'"{v.name}": self.{self.names[v.name]}.copy()' for v in s.variables], 2, "{}")
+        w()
+        w("def restore(self, snapshot: Mapping[str, Any]) -> None:", 1)
+        w('"""Set the whole discrete state (any values; arrays of n lanes or scalars)."""', 2)
+        for v in s.variables:
+            dt = _DTYPE[v.type.base]
+            w(f'self.{self.names[v.name]} = np.array(_lanes(snapshot["{v.name}"], self.n), dtype={dt})', 2)
+        if not s.variables:
+            w("del snapshot", 2)
+        w()
+        self.step()
+
+    def step(self) -> None:
+        w, s = self.w, self.spec
+        w("def step(self, arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:", 1)
+        w('"""Run one tick on every lane: command channels, ``mode`` (indices) and ``failsafe``."""', 2)
+        w("n = self.n", 2)
+        if s.inputs:
+            w("try:", 2)
+            for i in s.inputs:
+                w(f'{self.names[i.name]} = arrays["{i.name}"]', 3)
+            w("except KeyError:", 2)
+            w("raise _input_name_error(arrays) from None", 3)
+        w(f"if len(arrays) != {len(s.inputs)}:", 2)
+        w("raise _input_name_error(arrays)", 3)
+        w('with np.errstate(all="ignore"):', 2)
+        ind = 3
+        w("ok = np.ones(n, dtype=np.bool_)", ind)
+        for i in s.inputs:
+            nm = self.names[i.name]
+            if i.type.base == "bool":
+                w(f"{nm}, _ok = _bool({nm}, n)", ind)
+            else:
+                lo, hi = (literal(i.range[0]), literal(i.range[1])) if i.range else ("-np.inf", "np.inf")
+                fn = "_real" if i.type.base == "real" else "_int"
+                w(f"{nm}, _ok = {fn}({nm}, {lo}, {hi}, n)", ind)
+            w("ok &= _ok", ind)
+        for d in s.derived:
+            unit = "" if d.type.unit.dimensionless else f" [{d.type.unit}]"
+            w.comment(f"{d.name}{unit}: {d.description} ({self.base}:{d.loc.line})", ind)
+            w(f"{self.names[d.name]} = {self.render(d.expr)}", ind)
+            if d.type.base == "real":
+                w(f"ok &= np.isfinite({self.names[d.name]})", ind)
+        for c in s.commands:
+            w(f"{self.names[c]} = {self.names[c]}.copy()", ind)
+        for v in s.variables:
+            w(f"{self.names[v.name]} = self.{self.names[v.name]}", ind)
+        w(f"mode = np.full(n, {s.modes.index(s.default_state)}, dtype=MODE_DTYPE)", ind)
+        for r in s.rules:
+            w.comment(f"{r.id} ({self.base}:{r.loc.line}): {r.description}", ind)
+            self.stmts(r.body, "ok", ind)
+        w("bad = ~ok", ind)
+        w("if bad.any():", ind)
+        for a in s.failsafe.assigns:
+            w(f"np.copyto({self.names[a.target]}, {self.render(a.expr)}, where=bad)", ind + 1)
+        w(f"np.copyto(mode, {s.modes.index(s.failsafe.mode)}, where=bad)", ind + 1)
+        items = [f'"{c}": {self.names[c]}' for c in s.commands]
+        w.seq("return ", [*items, '"mode": mode', '"failsafe": bad'], 2, "{}")
+
+    def stmts(self, body: tuple[Stmt, ...], mask: str, ind: int) -> None:
+        w = self.w
+        for st in body:
+            if isinstance(st, Assign):
+                w(f"np.copyto({self.names[st.target]}, {self.render(st.expr)}, where={mask})", ind,
+                  self.at(st.loc.line))
+            elif isinstance(st, Apply):
+                o = self.spec.output_by_name[st.output]
+                w.comment(f"apply {o.name}: {o.description} ({self.base}:{st.loc.line})", ind)
+                for a in o.assigns:
+                    w(f"np.copyto({self.names[a.target]}, {self.render(a.expr)}, where={mask})", ind)
+                w(f"np.copyto(mode, {self.spec.modes.index(o.state)}, where={mask})", ind)
+            elif isinstance(st, If):
+                self.if_(st, mask, ind)
+
+    def if_(self, st: If, mask: str, ind: int) -> None:
+        w = self.w
+        rest = mask
+        branches = list(st.branches)
+        orelse = st.orelse
+        while len(orelse) == 1 and isinstance(orelse[0], If):  # else: if ... == elif
+            branches.extend(orelse[0].branches)
+            orelse = orelse[0].orelse
+        for k, (cond, branch) in enumerate(branches):
+            last = k == len(branches) - 1 and not orelse
+            if not branch and last:
+                break
+            m = self.new_mask()
+            w(f"{m} = {rest} & {paren(self.expr.visit(cond), PREC_AND + 1)}", ind, self.at(cond.line or st.loc.line))
+            if branch:
+                w(f"if {m}.any():", ind)
+                self.stmts(branch, m, ind + 1)
+            if not last:
+                r = self.new_mask()
+                w(f"{r} = {rest} ^ {m}", ind)
+                rest = r
+        if orelse:
+            w(f"if {rest}.any():", ind)
+            self.stmts(orelse, rest, ind + 1)
+
+    def module(self) -> str:
+        self.header()
+        self.support()
+        self.shield()
+        return self.w.text()
+
+
+def generate_batch(spec: Spec, path: str | None = None) -> str:
+    """The batch (numpy) module's source for ``spec``; ``path`` is the spec path in the header."""
+    return _Batch(spec, path).module()

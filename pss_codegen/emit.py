@@ -1,0 +1,230 @@
+"""Shared pieces of the source generators: names, literals, line wrapping, the header.
+
+Everything here is deterministic: the same spec text always yields the same bytes.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import textwrap
+from pathlib import Path
+
+from pss_spec.expr import Expr, Name, Type, walk
+from pss_spec.model import Spec
+
+__all__ = [
+    "GENERATOR_VERSION",
+    "LINE_LENGTH",
+    "Names",
+    "Writer",
+    "display_path",
+    "docstring",
+    "free_names",
+    "literal",
+    "py_type",
+]
+
+GENERATOR_VERSION = "0.1.0"
+LINE_LENGTH = 100
+
+#: Module-level names the generated code defines or imports; spec names never shadow them.
+_RESERVED = {
+    "np", "math", "sqrt", "sin", "cos", "radians", "isfinite", "nan", "inf", "abs", "min", "max",
+    "self", "inputs", "arrays", "mask", "snapshot", "mode", "n", "Any", "Mapping", "Shield",
+    "BatchShield", "InputNameError", "INPUTS", "OUTPUTS", "PARAMETERS", "MODES", "VARIABLES",
+    "COMMANDS", "SPEC_NAME", "SPEC_VERSION", "SPEC_SHA256", "SPEC_FILE", "GENERATOR", "TICK_S",
+    "failsafe_command", "annotations", "float", "int", "bool", "len", "dict", "tuple", "isinstance",
+    "print", "type", "object", "str", "range", "super", "property", "staticmethod", "bytes",
+    "reset", "step", "restore", "ok", "bad", "failsafe", "copy", "json", "re",
+}
+
+
+class Names:
+    """Python identifiers for spec names: the spec's own name unless it would clash."""
+
+    def __init__(self, spec: Spec) -> None:
+        self.map: dict[str, str] = {}
+        taken: set[str] = set(_RESERVED)
+        every = [p.name for p in spec.parameters] + [i.name for i in spec.inputs]
+        every += [d.name for d in spec.derived] + [v.name for v in spec.variables]
+        every += [g.name for g in spec.guards] + [o.name for o in spec.outputs]
+        for name in every:
+            if name in self.map:  # a command channel shares its input's name
+                continue
+            py = name
+            if keyword.iskeyword(py) or keyword.issoftkeyword(py) or py in taken or py.startswith("_"):
+                py = "s_" + name.lstrip("_") if name.startswith("_") else name + "_"
+                while py in taken:
+                    py += "_"
+            taken.add(py)
+            self.map[name] = py
+
+    def __getitem__(self, name: str) -> str:
+        return self.map[name]
+
+
+def literal(value: object) -> str:
+    """Python source for a constant (bool, int, float incl. inf/nan, mode name)."""
+    if isinstance(value, bool):
+        return "True" if value else "False"
+    if isinstance(value, int):
+        return repr(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value + '"'
+    raise TypeError(f"no literal for {value!r}")  # pragma: no cover
+
+
+def py_type(ty: Type | None) -> str:
+    if ty is None:  # pragma: no cover - resolved specs type every node
+        return "Any"
+    return {"real": "float", "int": "int", "bool": "bool", "mode": "str"}[ty.base]
+
+
+def free_names(exprs: list[Expr], spec: Spec,
+               kinds: tuple[str, ...] = ("input", "derived", "var", "channel")) -> list[str]:
+    """Names of the given kinds an expression reads, guards followed transitively, in first-use order."""
+    out: list[str] = []
+    seen_guards: set[str] = set()
+    stack = list(reversed(exprs))
+    while stack:
+        e = stack.pop()
+        for n in walk(e):
+            if isinstance(n, Name):
+                if n.kind == "guard":
+                    if n.name not in seen_guards:
+                        seen_guards.add(n.name)
+                        stack.append(spec.guard_by_name[n.name].expr)
+                elif n.kind in kinds and n.name not in out:
+                    out.append(n.name)
+    return out
+
+
+def display_path(file: str) -> str:
+    """A deterministic spec path for headers: relative to the project root or cwd, else the name."""
+    if file.startswith("<"):
+        return file
+    p = Path(file).resolve()
+    import pss_spec
+
+    for root in (Path(pss_spec.__file__).resolve().parents[1], Path.cwd().resolve()):
+        try:
+            return p.relative_to(root).as_posix()
+        except ValueError:
+            continue
+    return p.name
+
+
+def clean(text: str) -> str:
+    """One line of prose for a comment or docstring."""
+    return " ".join(text.split())
+
+
+def docstring(text: str, indent: str) -> list[str]:
+    """A triple-quoted docstring, wrapped, with quotes and backslashes escaped."""
+    text = clean(text).replace("\\", "\\\\").replace('"""', '\\"\\"\\"') or "(no description)"
+    if text.endswith('"'):
+        text += " "
+    width = LINE_LENGTH - len(indent) - 6
+    lines = textwrap.wrap(text, width) or [""]
+    if len(lines) == 1:
+        return [f'{indent}"""{lines[0]}"""']
+    return [f'{indent}"""{lines[0]}', *(f"{indent}{ln}" for ln in lines[1:]), f'{indent}"""']
+
+
+class Writer:
+    """Collects source lines; wraps over-long code lines inside parentheses."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def __call__(self, line: str = "", indent: int = 0, at: str = "") -> None:
+        pad = "    " * indent
+        if not line:
+            self.lines.append("")
+            return
+        if at:
+            if len(pad + line) + 2 + len(at) <= LINE_LENGTH:
+                self.lines.append(f"{pad}{line}  {at}")
+                return
+            self.lines.append(pad + at)
+        full = pad + line
+        if len(full) <= LINE_LENGTH or line.lstrip().startswith("#"):
+            if line.lstrip().startswith("#") and len(full) > LINE_LENGTH:
+                self.comment(line.lstrip()[1:].strip(), indent)
+                return
+            self.lines.append(full)
+            return
+        self.lines.extend(_wrap_code(pad, line))
+
+    def comment(self, text: str, indent: int = 0) -> None:
+        pad = "    " * indent
+        for ln in textwrap.wrap(clean(text), LINE_LENGTH - len(pad) - 2) or [""]:
+            self.lines.append(f"{pad}# {ln}")
+
+    def section(self, title: str) -> None:
+        self.lines.append(f"# ---- {title} ".ljust(LINE_LENGTH, "-"))
+
+    def seq(self, head: str, items: list[str], indent: int = 0, brackets: str = "()") -> None:
+        """``head(items)``: on one line when it fits, else one item per line."""
+        pad = "    " * indent
+        o, c = brackets[0], brackets[1]
+        inner = ", ".join(items) + ("," if len(items) == 1 and brackets == "()" else "")
+        one = f"{pad}{head}{o}{inner}{c}"
+        if len(one) <= LINE_LENGTH:
+            self.lines.append(one)
+            return
+        self.lines.append(f"{pad}{head}{o}")
+        for it in items:
+            self.lines.append(f"{pad}    {it},")
+        self.lines.append(f"{pad}{c}")
+
+    def blank(self, count: int = 1) -> None:
+        while self.lines and self.lines[-1] == "":
+            self.lines.pop()
+        self.lines.extend([""] * count)
+
+    def text(self) -> str:
+        while self.lines and self.lines[-1] == "":
+            self.lines.pop()
+        return "\n".join(self.lines) + "\n"
+
+
+def _wrap_code(pad: str, line: str) -> list[str]:
+    """Break ``head = expr`` / ``if expr:`` / ``return expr`` across lines inside parentheses.
+
+    Generated expressions contain no string literals with spaces, so any space is a token
+    boundary and a line break inside parentheses is always legal Python.
+    """
+    trailer = ""
+    for head in ("if ", "elif ", "return ", "while "):
+        if line.startswith(head):
+            body = line[len(head):]
+            if body.endswith(":"):
+                body, trailer = body[:-1], ":"
+            break
+    else:
+        if " = " in line:
+            head, body = line.split(" = ", 1)
+            head += " = "
+        else:  # pragma: no cover - every long generated line has one of the shapes above
+            return [pad + line]
+    inner = pad + "    "
+    out = [f"{pad}{head}("]
+    cur = ""
+    for word in body.split(" "):
+        cand = f"{cur} {word}" if cur else word
+        if cur and len(inner) + len(cand) > LINE_LENGTH:
+            out.append(inner + cur)
+            cur = word
+        else:
+            cur = cand
+    out.append(inner + cur)
+    out.append(f"{pad}){trailer}")
+    return out

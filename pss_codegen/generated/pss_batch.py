@@ -1,0 +1,524 @@
+"""Batch (numpy) runtime of the PSS spec 'pss_released' 1.0.0.
+
+generated: edit the spec, not this file
+source:    pss_spec/specs/pss.yaml
+sha256:    7cd67573ffec484280eefd882528be82c490602b9ca9878a7b67e16376b52391
+generator: pss_codegen 0.1.0
+
+Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
+u1-u5, overrides y1-y6, as released. Every guard reads the working command as already modified
+by the rules before it in the same tick.
+
+``BatchShield(n)`` steps n independent shields at once: lane i of every output equals
+what the scalar ``Shield.step`` returns for element i of every input array (bit for bit).
+``step(arrays)`` takes one array (or scalar, broadcast) per name in ``INPUTS``; a missing
+or unknown name raises :class:`InputNameError`. Lanes with NaN, infinite, out-of-range,
+non-integral (int) or non-0/1 (bool) inputs, or a non-finite derived signal, get the
+fail-safe command, mode index ``MODES.index("failsafe")`` and ``failsafe`` True, and keep
+their discrete state. ``mode`` is an int8 array of indices into ``MODES``. Counters are
+int64 (a Python int in the scalar shield).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+__all__ = ["INPUTS", "MODES", "OUTPUTS", "PARAMETERS", "VARIABLES", "BatchShield", "InputNameError"]
+
+SPEC_NAME = "pss_released"
+SPEC_VERSION = "1.0.0"
+SPEC_FILE = "pss_spec/specs/pss.yaml"
+SPEC_SHA256 = "7cd67573ffec484280eefd882528be82c490602b9ca9878a7b67e16376b52391"
+GENERATOR = "pss_codegen 0.1.0"
+
+# ---- parameters ----------------------------------------------------------------------------------
+# Kinematic velocity upper bound [km/h] (pss.yaml:17)
+v_limit = 7.5  # km/h
+# Low-velocity stall threshold [km/h] (pss.yaml:19)
+v_stall = 2.0  # km/h
+# Longitudinal alignment tolerance [m] (pss.yaml:20)
+delta_x = 0.075  # m
+# Spatial boundary of the parking lot (low-y edge) [m] (pss.yaml:21)
+Y_boundary = -239.4  # m
+# Lateral velocity run-off threshold [m/s] (pss.yaml:22)
+v_y_th = -0.01  # m/s
+# Numerical deadband floating zero (command units) (pss.yaml:24)
+eps_f = 1e-05
+# Throttle lower bound in reverse mode (pss.yaml:25)
+alpha_rev_th = 0.11
+# Stall prevention micro-throttle input (pss.yaml:26)
+alpha_boost = 0.3
+# Forced recovery throttle input (pss.yaml:27)
+alpha_recover = 0.3
+# Terminal alignment braking input (pss.yaml:28)
+P_stop = 0.9
+# Boundary guarding braking input (pss.yaml:29)
+P_edge = 0.3
+# Maximum allowable stall duration [ticks] (pss.yaml:30)
+T_stall = 21  # ticks
+# Boost torque injection duration [ticks] (pss.yaml:32)
+T_boost = 10  # ticks
+# Hold duration for terminal stop [ticks] (pss.yaml:34)
+T_stop = 21  # ticks
+# Reaction buffer at spatial edge [ticks] (pss.yaml:36)
+T_edge = 4  # ticks
+# Forced recovery phase duration [ticks] (pss.yaml:38)
+T_recover = 25  # ticks
+# Recovery steering magnitude (normalised steer) (pss.yaml:41)
+theta_max = 0.7
+# Throttle forced while the reported gear is 0 (pss.yaml:43)
+alpha_init = 0.5
+# Heading band around the x axis that keeps the stop latch [deg] (pss.yaml:45)
+psi_band = 10.0  # deg
+# Brake of the fail-safe command for invalid inputs (toolkit addition) (pss.yaml:47)
+P_failsafe = 1.0
+
+INPUTS: tuple[str, ...] = (
+    "x",
+    "y",
+    "yaw",
+    "vx",
+    "vy",
+    "vz",
+    "x_goal",
+    "gear",
+    "throttle",
+    "brake",
+    "steer",
+    "reverse",
+)
+OUTPUTS: tuple[str, ...] = ("throttle", "brake", "steer", "reverse", "mode", "failsafe")
+COMMANDS: tuple[str, ...] = ("throttle", "brake", "steer", "reverse")
+MODES: tuple[str, ...] = ("z1", "z2", "z3", "z4", "z5", "z6", "failsafe")
+VARIABLES: tuple[str, ...] = (
+    "stop_count",
+    "boost",
+    "boot_step",
+    "stop_intent_step",
+    "stop_intent",
+    "wait_step",
+    "near_edge_step",
+    "near_edge",
+    "avoid_out_step",
+    "steer_set",
+    "forced_reverse",
+    "forced_reverse_step",
+)
+PARAMETERS: dict[str, float | int | bool] = {
+    "v_limit": v_limit,
+    "v_stall": v_stall,
+    "delta_x": delta_x,
+    "Y_boundary": Y_boundary,
+    "v_y_th": v_y_th,
+    "eps_f": eps_f,
+    "alpha_rev_th": alpha_rev_th,
+    "alpha_boost": alpha_boost,
+    "alpha_recover": alpha_recover,
+    "P_stop": P_stop,
+    "P_edge": P_edge,
+    "T_stall": T_stall,
+    "T_boost": T_boost,
+    "T_stop": T_stop,
+    "T_edge": T_edge,
+    "T_recover": T_recover,
+    "theta_max": theta_max,
+    "alpha_init": alpha_init,
+    "psi_band": psi_band,
+    "P_failsafe": P_failsafe,
+}
+MODE_DTYPE = np.int8
+
+
+class InputNameError(KeyError):
+    """``step`` was called with a missing or unknown input name."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "input name error"
+
+
+def _input_name_error(arrays: Mapping[str, Any]) -> InputNameError:
+    missing = [n for n in INPUTS if n not in arrays]
+    unknown = sorted(k for k in arrays if k not in INPUTS)
+    parts = []
+    if missing:
+        parts.append(f"missing input(s) {', '.join(map(repr, missing))}")
+    if unknown:
+        parts.append(f"unknown input(s) {', '.join(map(repr, unknown))}")
+    return InputNameError(f"{'; '.join(parts)}; expected exactly: {', '.join(INPUTS)}")
+
+
+def _lanes(a: Any, n: int) -> np.ndarray:
+    a = np.asarray(a)
+    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
+
+
+def _real(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A real input as float64 lanes, and where it is finite and within [lo, hi]."""
+    v = _lanes(a, n)
+    if v.dtype != np.float64:
+        v = v.astype(np.float64)
+    ok = v >= lo
+    ok &= v <= hi
+    return v, ok
+
+
+def _int(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """An int input as int64 lanes, and where it is integral and within [lo, hi]."""
+    v = _lanes(a, n)
+    if v.dtype.kind in "iub":
+        v = v.astype(np.int64)
+        ok = v >= lo
+        ok &= v <= hi
+        return v, ok
+    f = v.astype(np.float64)
+    ok = f >= lo
+    ok &= f <= hi
+    ok &= f == np.trunc(f)
+    return np.where(ok, f, 0.0).astype(np.int64), ok
+
+
+def _bool(a: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A bool input as bool lanes, and where it is a bool or a number equal to 0 or 1."""
+    v = _lanes(a, n)
+    if v.dtype.kind == "b":
+        return v, np.ones(n, dtype=np.bool_)
+    one = v == 1
+    return one, one | (v == 0)
+
+
+def _sin_deg(a: Any) -> Any:
+    return np.sin(np.radians(a))
+
+
+def _cos_deg(a: Any) -> Any:
+    return np.cos(np.radians(a))
+
+
+# ---- guards --------------------------------------------------------------------------------------
+
+
+# pss.yaml:100
+def u1(speed: Any) -> Any:
+    """Speed at or above the limit"""
+    return speed >= v_limit
+
+
+# pss.yaml:104
+def u2(reverse: Any, throttle: Any, brake: Any, speed: Any) -> Any:
+    """Stalled — commanded throttle too small, no brake, speed below v_stall"""
+    return (
+        (np.logical_not(reverse) & (throttle < eps_f) | reverse & (throttle < alpha_rev_th)) &
+        (brake < eps_f) & (speed < v_stall)
+    )
+
+
+# pss.yaml:111
+def u3(brake: Any) -> Any:
+    """The policy brakes"""
+    return brake > eps_f
+
+
+# pss.yaml:115
+def u4(x: Any, x_goal: Any, aligned: Any, stop_intent: Any) -> Any:
+    """At the target's x, or still latched and heading along the slot axis"""
+    return (np.abs(x - x_goal) < delta_x) | aligned & stop_intent
+
+
+# pss.yaml:120
+def u5(reverse: Any, y: Any, vy: Any) -> Any:
+    """Moving forward toward -y beyond the low-y boundary"""
+    return np.logical_not(reverse) & (y < Y_boundary) & (vy < v_y_th)
+
+
+class BatchShield:
+    """n shields of 'pss_released' stepped together; see the module docstring."""
+
+    INPUTS = INPUTS
+    OUTPUTS = OUTPUTS
+    COMMANDS = COMMANDS
+    PARAMETERS = PARAMETERS
+    MODES = MODES
+    VARIABLES = VARIABLES
+
+    def __init__(self, n: int) -> None:
+        self.n = int(n)
+        self.reset()
+
+    def reset(self, mask: Any = None) -> None:
+        """Return the lanes in ``mask`` (all lanes when None) to the initial state."""
+        if mask is None:
+            self.stop_count = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:74
+            self.boost = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:75
+            self.boot_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:76
+            self.stop_intent_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:77
+            self.stop_intent = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:78
+            self.wait_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:79
+            self.near_edge_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:80
+            self.near_edge = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:81
+            self.avoid_out_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:82
+            self.steer_set = np.full(self.n, 0.0, dtype=np.float64)  # pss.yaml:83
+            self.forced_reverse = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:84
+            self.forced_reverse_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:85
+        else:
+            m = _lanes(np.asarray(mask, dtype=np.bool_), self.n)
+            self.stop_count[m] = 0
+            self.boost[m] = False
+            self.boot_step[m] = 0
+            self.stop_intent_step[m] = 0
+            self.stop_intent[m] = False
+            self.wait_step[m] = 0
+            self.near_edge_step[m] = 0
+            self.near_edge[m] = False
+            self.avoid_out_step[m] = 0
+            self.steer_set[m] = 0.0
+            self.forced_reverse[m] = False
+            self.forced_reverse_step[m] = 0
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """A copy of the whole discrete state, one array per name in ``VARIABLES``."""
+        return {
+            "stop_count": self.stop_count.copy(),
+            "boost": self.boost.copy(),
+            "boot_step": self.boot_step.copy(),
+            "stop_intent_step": self.stop_intent_step.copy(),
+            "stop_intent": self.stop_intent.copy(),
+            "wait_step": self.wait_step.copy(),
+            "near_edge_step": self.near_edge_step.copy(),
+            "near_edge": self.near_edge.copy(),
+            "avoid_out_step": self.avoid_out_step.copy(),
+            "steer_set": self.steer_set.copy(),
+            "forced_reverse": self.forced_reverse.copy(),
+            "forced_reverse_step": self.forced_reverse_step.copy(),
+        }
+
+    def restore(self, snapshot: Mapping[str, Any]) -> None:
+        """Set the whole discrete state (any values; arrays of n lanes or scalars)."""
+        self.stop_count = np.array(_lanes(snapshot["stop_count"], self.n), dtype=np.int64)
+        self.boost = np.array(_lanes(snapshot["boost"], self.n), dtype=np.bool_)
+        self.boot_step = np.array(_lanes(snapshot["boot_step"], self.n), dtype=np.int64)
+        self.stop_intent_step = (
+            np.array(_lanes(snapshot["stop_intent_step"], self.n), dtype=np.int64)
+        )
+        self.stop_intent = np.array(_lanes(snapshot["stop_intent"], self.n), dtype=np.bool_)
+        self.wait_step = np.array(_lanes(snapshot["wait_step"], self.n), dtype=np.int64)
+        self.near_edge_step = np.array(_lanes(snapshot["near_edge_step"], self.n), dtype=np.int64)
+        self.near_edge = np.array(_lanes(snapshot["near_edge"], self.n), dtype=np.bool_)
+        self.avoid_out_step = np.array(_lanes(snapshot["avoid_out_step"], self.n), dtype=np.int64)
+        self.steer_set = np.array(_lanes(snapshot["steer_set"], self.n), dtype=np.float64)
+        self.forced_reverse = np.array(_lanes(snapshot["forced_reverse"], self.n), dtype=np.bool_)
+        self.forced_reverse_step = (
+            np.array(_lanes(snapshot["forced_reverse_step"], self.n), dtype=np.int64)
+        )
+
+    def step(self, arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """Run one tick on every lane: command channels, ``mode`` (indices) and ``failsafe``."""
+        n = self.n
+        try:
+            x = arrays["x"]
+            y = arrays["y"]
+            yaw = arrays["yaw"]
+            vx = arrays["vx"]
+            vy = arrays["vy"]
+            vz = arrays["vz"]
+            x_goal = arrays["x_goal"]
+            gear = arrays["gear"]
+            throttle = arrays["throttle"]
+            brake = arrays["brake"]
+            steer = arrays["steer"]
+            reverse = arrays["reverse"]
+        except KeyError:
+            raise _input_name_error(arrays) from None
+        if len(arrays) != 12:
+            raise _input_name_error(arrays)
+        with np.errstate(all="ignore"):
+            ok = np.ones(n, dtype=np.bool_)
+            x, _ok = _real(x, -100000.0, 100000.0, n)
+            ok &= _ok
+            y, _ok = _real(y, -100000.0, 100000.0, n)
+            ok &= _ok
+            yaw, _ok = _real(yaw, -720.0, 720.0, n)
+            ok &= _ok
+            vx, _ok = _real(vx, -200.0, 200.0, n)
+            ok &= _ok
+            vy, _ok = _real(vy, -200.0, 200.0, n)
+            ok &= _ok
+            vz, _ok = _real(vz, -200.0, 200.0, n)
+            ok &= _ok
+            x_goal, _ok = _real(x_goal, -100000.0, 100000.0, n)
+            ok &= _ok
+            gear, _ok = _int(gear, -1.0, 100.0, n)
+            ok &= _ok
+            throttle, _ok = _real(throttle, 0.0, 1.0, n)
+            ok &= _ok
+            brake, _ok = _real(brake, 0.0, 1.0, n)
+            ok &= _ok
+            steer, _ok = _real(steer, -1.0, 1.0, n)
+            ok &= _ok
+            reverse, _ok = _bool(reverse, n)
+            ok &= _ok
+            # speed [km/h]: Speed as 3.6 times the 3-D magnitude of the world velocity (pss.yaml:65)
+            speed = np.sqrt(vx * vx + vy * vy + vz * vz) * 3.6
+            ok &= np.isfinite(speed)
+            # aligned: Heading within psi_band of the world x axis, either direction (pss.yaml:70)
+            aligned = (np.abs(yaw) < psi_band) | (np.abs(yaw) > 180 - psi_band)
+            throttle = throttle.copy()
+            brake = brake.copy()
+            steer = steer.copy()
+            reverse = reverse.copy()
+            stop_count = self.stop_count
+            boost = self.boost
+            boot_step = self.boot_step
+            stop_intent_step = self.stop_intent_step
+            stop_intent = self.stop_intent
+            wait_step = self.wait_step
+            near_edge_step = self.near_edge_step
+            near_edge = self.near_edge
+            avoid_out_step = self.avoid_out_step
+            steer_set = self.steer_set
+            forced_reverse = self.forced_reverse
+            forced_reverse_step = self.forced_reverse_step
+            mode = np.full(n, 0, dtype=MODE_DTYPE)
+            # R0 (pss.yaml:136): Gear init — push throttle until the gearbox reports a gear
+            _m1 = ok & (gear == 0)  # pss.yaml:138
+            if _m1.any():
+                # apply y0: Gear-init throttle while the reported gear is 0 (pss.yaml:139)
+                np.copyto(throttle, alpha_init, where=_m1)
+                np.copyto(mode, 2, where=_m1)
+            # R1 (pss.yaml:140): Speed limit (both released branches are identical)
+            _m2 = ok & u1(speed)  # pss.yaml:142
+            if _m2.any():
+                # apply y2: Throttle cut (pss.yaml:143)
+                np.copyto(throttle, 0.0, where=_m2)
+                np.copyto(mode, 1, where=_m2)
+            # R2 (pss.yaml:144): Stall counter, no hysteresis
+            _m3 = ok & u2(reverse, throttle, brake, speed)  # pss.yaml:146
+            if _m3.any():
+                np.copyto(stop_count, stop_count + 1, where=_m3)  # pss.yaml:147
+            _m4 = ok ^ _m3
+            if _m4.any():
+                np.copyto(stop_count, 0, where=_m4)  # pss.yaml:148
+            # R3 (pss.yaml:149): Boost trigger (latched)
+            _m5 = ok & (stop_count > T_stall)  # pss.yaml:151
+            if _m5.any():
+                np.copyto(boost, True, where=_m5)  # pss.yaml:152
+            # R4 (pss.yaml:153): Boost output
+            _m6 = ok & boost  # pss.yaml:155
+            if _m6.any():
+                # apply y3: Stall boost (pss.yaml:156)
+                np.copyto(throttle, alpha_boost, where=_m6)
+                np.copyto(mode, 2, where=_m6)
+                np.copyto(boot_step, boot_step + 1, where=_m6)  # pss.yaml:156
+            # R5 (pss.yaml:157): Boost release on duration or on the policy's brake; resets the
+            # stall counter
+            _m7 = ok & ((boot_step > T_boost) | u3(brake))  # pss.yaml:159
+            if _m7.any():
+                np.copyto(boot_step, 0, where=_m7)  # pss.yaml:160
+                np.copyto(boost, False, where=_m7)  # pss.yaml:160
+                np.copyto(stop_count, 0, where=_m7)  # pss.yaml:160
+            # R6 (pss.yaml:162): Target-alignment hysteresis counter and latch
+            _m8 = ok & u4(x, x_goal, aligned, stop_intent)  # pss.yaml:164
+            if _m8.any():
+                np.copyto(stop_intent_step, stop_intent_step + 1, where=_m8)  # pss.yaml:165
+            _m9 = ok ^ _m8
+            if _m9.any():
+                _m10 = _m9 & (stop_intent_step > 0)  # pss.yaml:167
+                if _m10.any():
+                    np.copyto(stop_intent_step, stop_intent_step - 1, where=_m10)  # pss.yaml:168
+                _m11 = _m9 & (stop_intent_step == 0)  # pss.yaml:169
+                if _m11.any():
+                    np.copyto(stop_intent, False, where=_m11)  # pss.yaml:170
+                    np.copyto(wait_step, 0, where=_m11)  # pss.yaml:170
+            # R6b (pss.yaml:171): Latch the stop while the hysteresis counter is positive
+            _m12 = ok & (stop_intent_step > 0)  # pss.yaml:173
+            if _m12.any():
+                np.copyto(stop_intent, True, where=_m12)  # pss.yaml:174
+            # R7 (pss.yaml:175): Stop output
+            _m13 = ok & stop_intent  # pss.yaml:177
+            if _m13.any():
+                # apply y4: Terminal stop (pss.yaml:178)
+                np.copyto(throttle, 0.0, where=_m13)
+                np.copyto(brake, P_stop, where=_m13)
+                np.copyto(steer, 0.0, where=_m13)
+                np.copyto(reverse, True, where=_m13)
+                np.copyto(mode, 3, where=_m13)
+                np.copyto(wait_step, wait_step + 1, where=_m13)  # pss.yaml:178
+            # R8 (pss.yaml:179): Stop hold timeout
+            _m14 = ok & (wait_step > T_stop)  # pss.yaml:181
+            if _m14.any():
+                np.copyto(stop_intent_step, 0, where=_m14)  # pss.yaml:182
+                np.copyto(stop_intent, False, where=_m14)  # pss.yaml:182
+                np.copyto(wait_step, 0, where=_m14)  # pss.yaml:182
+            # R9 (pss.yaml:183): Edge hysteresis counter (reads reverse after R7)
+            _m15 = ok & u5(reverse, y, vy)  # pss.yaml:185
+            if _m15.any():
+                np.copyto(near_edge_step, near_edge_step + 1, where=_m15)  # pss.yaml:186
+            _m16 = ok ^ _m15
+            _m17 = _m16 & (near_edge_step > 0)  # pss.yaml:188
+            if _m17.any():
+                np.copyto(near_edge_step, near_edge_step - 1, where=_m17)  # pss.yaml:189
+            _m18 = _m16 ^ _m17
+            if _m18.any():
+                np.copyto(near_edge_step, 0, where=_m18)  # pss.yaml:190
+                np.copyto(near_edge, False, where=_m18)  # pss.yaml:190
+            # R10 (pss.yaml:191): Edge trigger (latched), on the T_edge-th qualifying tick
+            _m19 = ok & (near_edge_step >= T_edge)  # pss.yaml:193
+            if _m19.any():
+                np.copyto(near_edge, True, where=_m19)  # pss.yaml:194
+            # R11 (pss.yaml:195): Edge output
+            _m20 = ok & near_edge  # pss.yaml:197
+            if _m20.any():
+                # apply y5: Edge brake (steer untouched) (pss.yaml:198)
+                np.copyto(throttle, 0.0, where=_m20)
+                np.copyto(brake, P_edge, where=_m20)
+                np.copyto(reverse, True, where=_m20)
+                np.copyto(mode, 4, where=_m20)
+                np.copyto(avoid_out_step, avoid_out_step + 1, where=_m20)  # pss.yaml:198
+            # R12 (pss.yaml:199): Switch to recovery; the steer is chosen once, here
+            _m21 = ok & (avoid_out_step > T_edge)  # pss.yaml:201
+            if _m21.any():
+                np.copyto(avoid_out_step, 0, where=_m21)  # pss.yaml:204
+                # pss.yaml:205
+                np.copyto(steer_set, np.where(x < x_goal, theta_max, -theta_max), where=_m21)
+                np.copyto(near_edge, False, where=_m21)  # pss.yaml:206
+                np.copyto(forced_reverse, True, where=_m21)  # pss.yaml:207
+            # R13 (pss.yaml:209): Recovery output (highest priority)
+            _m22 = ok & forced_reverse  # pss.yaml:211
+            if _m22.any():
+                # apply y6: Forced recovery (pss.yaml:212)
+                np.copyto(reverse, True, where=_m22)
+                np.copyto(throttle, alpha_recover, where=_m22)
+                np.copyto(steer, steer_set, where=_m22)
+                np.copyto(brake, 0.0, where=_m22)
+                np.copyto(mode, 5, where=_m22)
+                np.copyto(forced_reverse_step, forced_reverse_step + 1, where=_m22)  # pss.yaml:212
+            _m23 = ok ^ _m22
+            _m24 = _m23 & (forced_reverse_step > 0)  # pss.yaml:214
+            if _m24.any():
+                np.copyto(forced_reverse_step, forced_reverse_step - 1, where=_m24)  # pss.yaml:215
+            _m25 = _m23 ^ _m24
+            if _m25.any():
+                np.copyto(forced_reverse_step, 0, where=_m25)  # pss.yaml:216
+                np.copyto(forced_reverse, False, where=_m25)  # pss.yaml:216
+            # R14 (pss.yaml:218): Recovery timeout
+            _m26 = ok & (forced_reverse_step > T_recover)  # pss.yaml:220
+            if _m26.any():
+                np.copyto(forced_reverse, False, where=_m26)  # pss.yaml:221
+                np.copyto(forced_reverse_step, 0, where=_m26)  # pss.yaml:221
+            bad = ~ok
+            if bad.any():
+                np.copyto(throttle, 0.0, where=bad)
+                np.copyto(brake, P_failsafe, where=bad)
+                np.copyto(steer, 0.0, where=bad)
+                np.copyto(reverse, False, where=bad)
+                np.copyto(mode, 6, where=bad)
+        return {
+            "throttle": throttle,
+            "brake": brake,
+            "steer": steer,
+            "reverse": reverse,
+            "mode": mode,
+            "failsafe": bad,
+        }
