@@ -84,3 +84,16 @@ def test_full_protocol_expert():
     oc = np.array([r.outcome for r in run.records])
     assert np.mean(oc == Outcome.TARGET_SUCCESS) >= 0.99
     assert not np.any(oc == Outcome.COLLISION)
+
+
+def test_record_demonstrations(tmp_path):
+    from sim.record import record_demonstrations, training_attempts
+    from sim.world import load_lot
+
+    att = training_attempts(load_lot(), rounds=1, samples=1, seed=0)
+    assert [a.slot_id for a in att][:2] == ["2-2", "2-4"] and len(att) == 16
+    path = record_demonstrations(tmp_path / "d.npz", rounds=1, samples=1, progress=False)
+    d = np.load(path)
+    assert d["episode_success"].mean() >= 0.9
+    assert d["throttle"].shape == d["steer"].shape and d["step"].min() == 30
+    assert d["reverse"].any() and (~d["reverse"]).any()
