@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -41,6 +42,8 @@ class BatchWorld:
     free_valid: np.ndarray  # (N, F)
     free_is_target: np.ndarray  # (N, F)
     _bev_cfg: BevConfig = field(default_factory=BevConfig)
+    _reach2: np.ndarray | None = None  # (N, K) squared broad-phase radii, -1 for padding
+    _reach_key: VehicleParams | None = None
 
     @property
     def n(self) -> int:
@@ -79,9 +82,20 @@ class BatchWorld:
         """(N,) True where the ego box touches any obstacle of its lane."""
         bx = x + p.box_offset_x_m * np.cos(yaw)
         by = y + p.box_offset_x_m * np.sin(yaw)
-        ego = (bx[:, None], by[:, None], yaw[:, None], p.half_length_m, p.half_width_m)
-        hit = rects_overlap(ego, self.obs_rect) & self.obs_valid
-        return hit.any(axis=1)
+        cx, cy, oyaw, hl, hw = self.obs_rect
+        # broad phase: bounding circles; narrow phase: SAT on the candidate pairs only
+        if self._reach2 is None or self._reach_key != p:
+            reach = math.hypot(p.half_length_m, p.half_width_m) + np.hypot(hl, hw)
+            self._reach2 = np.where(self.obs_valid, reach * reach, -1.0)
+            self._reach_key = p
+        d2 = (cx - bx[:, None]) ** 2 + (cy - by[:, None]) ** 2
+        i, k = np.nonzero(d2 <= self._reach2)
+        out = np.zeros(bx.shape[0], dtype=bool)
+        if i.size:
+            hit = rects_overlap((bx[i], by[i], yaw[i], p.half_length_m, p.half_width_m),
+                                (cx[i, k], cy[i, k], oyaw[i, k], hl[i, k], hw[i, k]))
+            out[i[hit]] = True
+        return out
 
     def out_of_bounds(self, x, y) -> np.ndarray:
         lot = self.lot
