@@ -69,19 +69,22 @@ def check_inputs(spec: Spec, inputs: Mapping[str, Any]) -> dict[str, Any] | None
     for inp in spec.inputs:
         v = inputs[inp.name]
         base = inp.type.base
+        if isinstance(v, (str, bytes)):
+            return None
         if base == "bool":
-            if isinstance(v, bool):
-                out[inp.name] = v
-            elif isinstance(v, (int, float)) and (v == 0 or v == 1):
-                out[inp.name] = bool(v)
-            else:
-                return None
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
             try:
-                v = float(v)
+                if v == 0 or v == 1:  # bool, numpy bool, 0/1 numbers
+                    out[inp.name] = bool(v)
+                    continue
             except (TypeError, ValueError):
-                return None
+                pass
+            return None
+        if isinstance(v, bool) or type(v).__name__ == "bool_":  # a flag is not a number
+            return None
+        try:
+            v = float(v)
+        except (TypeError, ValueError, OverflowError):
+            return None
         if not math.isfinite(v):
             return None
         if base == "int":

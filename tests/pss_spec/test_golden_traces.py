@@ -140,3 +140,16 @@ def test_misspelled_input_name_raises_naming_it():
         assert "'throttle'" in msg and "'thrrottle'" in msg and "expected exactly" in msg
     else:  # pragma: no cover
         raise AssertionError("no error")
+
+
+def test_numpy_scalars_are_accepted_and_flags_are_not_numbers():
+    import numpy as np
+
+    it, ref = pss_spec.Interpreter(SPEC), pss_spec.Interpreter(SPEC)
+    np_inputs = {k: (np.bool_(v) if isinstance(v, bool) else np.int64(v) if isinstance(v, int) else np.float64(v))
+                 for k, v in {**BASE, "throttle": 0.2}.items()}
+    for _ in range(3):
+        assert it.step(np_inputs) == ref.step({**BASE, "throttle": 0.2})
+    assert it.step({**BASE, "gear": True})["failsafe"] is True
+    assert it.step({**BASE, "x": "285.6"})["failsafe"] is True
+    assert it.step({**BASE, "reverse": 1})["failsafe"] is False
