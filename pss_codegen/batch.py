@@ -103,6 +103,7 @@ class _Batch:
               [f'"{p.name}": {self.names[p.name]}' for p in s.parameters], 0, "{}")
         mdt = "np.int8" if len(s.modes) < 128 else "np.int16"
         w(f"MODE_DTYPE = {mdt}")
+        w("_BRANCH_FREE_MIN = 4096  # lanes; below this a masked copy is cheaper")
 
     def support(self) -> None:
         w = self.w
@@ -157,6 +158,29 @@ class _Batch:
         w("return v, np.ones(n, dtype=np.bool_)", 2)
         w("one = v == 1", 1)
         w("return one, one | (v == 0)", 1)
+        w.blank(2)
+        w("def _put(dst: np.ndarray, value: Any, mask: np.ndarray) -> None:")
+        w('"""``dst[mask] = value[mask]`` in place, bit for bit (NaN payloads and -0.0 included).', 1)
+        w()
+        w("Large partial masks take branch-free arithmetic (int: ``dst += mask * (value - dst)``,", 1)
+        w("exact modulo 2**64; bool: xor; float: the same on the IEEE bit patterns), which does", 1)
+        w("not slow down on random masks the way a masked copy does.", 1)
+        w('"""', 1)
+        w("k = np.count_nonzero(mask)", 1)
+        w("if k == 0:", 1)
+        w("return", 2)
+        w("if k == dst.size:", 1)
+        w("np.copyto(dst, value)", 2)
+        w("elif dst.size < _BRANCH_FREE_MIN:", 1)
+        w("np.copyto(dst, value, where=mask)", 2)
+        w('elif dst.dtype.kind == "b":', 1)
+        w("dst ^= mask & (dst ^ value)", 2)
+        w('elif dst.dtype.kind == "i":', 1)
+        w("dst += mask * (value - dst)", 2)
+        w("else:", 1)
+        w("bits = dst.view(np.int64)", 2)
+        w("vbits = np.broadcast_to(np.asarray(value, dtype=np.float64), dst.shape).view(np.int64)", 2)
+        w("bits ^= -mask.view(np.int8).astype(np.int64) & (bits ^ vbits)", 2)
         w.blank(2)
         w("def _sin_deg(a: Any) -> Any:")
         w("return np.sin(np.radians(a))", 1)
@@ -256,8 +280,8 @@ class _Batch:
         w("bad = ~ok", ind)
         w("if bad.any():", ind)
         for a in s.failsafe.assigns:
-            w(f"np.copyto({self.names[a.target]}, {self.render(a.expr)}, where=bad)", ind + 1)
-        w(f"np.copyto(mode, {s.modes.index(s.failsafe.mode)}, where=bad)", ind + 1)
+            w(f"_put({self.names[a.target]}, {self.render(a.expr)}, bad)", ind + 1)
+        w(f"_put(mode, {s.modes.index(s.failsafe.mode)}, bad)", ind + 1)
         items = [f'"{c}": {self.names[c]}' for c in s.commands]
         w.seq("return ", [*items, '"mode": mode', '"failsafe": bad'], 2, "{}")
 
@@ -265,14 +289,14 @@ class _Batch:
         w = self.w
         for st in body:
             if isinstance(st, Assign):
-                w(f"np.copyto({self.names[st.target]}, {self.render(st.expr)}, where={mask})", ind,
+                w(f"_put({self.names[st.target]}, {self.render(st.expr)}, {mask})", ind,
                   self.at(st.loc.line))
             elif isinstance(st, Apply):
                 o = self.spec.output_by_name[st.output]
                 w.comment(f"apply {o.name}: {o.description} ({self.base}:{st.loc.line})", ind)
                 for a in o.assigns:
-                    w(f"np.copyto({self.names[a.target]}, {self.render(a.expr)}, where={mask})", ind)
-                w(f"np.copyto(mode, {self.spec.modes.index(o.state)}, where={mask})", ind)
+                    w(f"_put({self.names[a.target]}, {self.render(a.expr)}, {mask})", ind)
+                w(f"_put(mode, {self.spec.modes.index(o.state)}, {mask})", ind)
             elif isinstance(st, If):
                 self.if_(st, mask, ind)
 

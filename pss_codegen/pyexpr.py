@@ -5,7 +5,7 @@ Mirrors :mod:`pss_spec.interp` exactly (same float operations in the same order)
 division (``_div``) unless the divisor is a nonzero constant; ``sqrt`` of a negative is NaN;
 ``sin``/``cos`` take degrees; ``min``/``max``/``abs`` are Python's; logic short-circuits.
 Names map to Python identifiers through :class:`~pss_codegen.emit.Names`; a guard becomes a
-call of its generated function with the names it reads.
+call of its generated function with the names it reads, or (``inline``) its own expression.
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ def paren(code: Code, need: int) -> str:
 class PyExpr(ExprVisitor[Code]):
     """Renders an expression as Python source; ``name`` maps a Name node to its source."""
 
-    def __init__(self, name: Callable[[Name], str]) -> None:
+    def __init__(self, name: Callable[[Name], str], inline: Callable[[str], Expr] | None = None) -> None:
         self.name = name
+        self.inline = inline  # when given, a guard is inlined as its expression
         self.temps = 0
 
     def render(self, e: Expr) -> str:
@@ -45,6 +46,8 @@ class PyExpr(ExprVisitor[Code]):
         return s, (PREC_UNARY if s.startswith("-") else PREC_ATOM)
 
     def visit_Name(self, e: Name) -> Code:
+        if e.kind == "guard" and self.inline is not None:
+            return self.visit(self.inline(e.name))
         return self.name(e), PREC_ATOM
 
     def visit_Neg(self, e: Neg) -> Code:

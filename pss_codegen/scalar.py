@@ -12,7 +12,7 @@ import re
 import textwrap
 from pathlib import Path
 
-from pss_spec.expr import Name
+from pss_spec.expr import Expr, Name, walk
 from pss_spec.model import Apply, Assign, If, Output, Spec, Stmt
 
 from .emit import (
@@ -42,6 +42,9 @@ class _Scalar:
         self.guard_args = {g.name: free_names([g.expr], spec) for g in spec.guards}
         self.out_args = {o.name: free_names([a.expr for a in o.assigns], spec) for o in spec.outputs}
         self.expr = PyExpr(self._name)
+        # step() inlines guards and outputs (no call per guard): the same expressions as the
+        # functions u1.., y1.., which are there for reading, testing and reuse
+        self.inline = PyExpr(self._name, lambda g: spec.guard_by_name[g].expr)
 
     # ---- helpers --------------------------------------------------------------------
     def _name(self, e: Name) -> str:
@@ -57,6 +60,25 @@ class _Scalar:
     def render(self, e: object) -> str:
         self.expr.temps = 0
         return self.expr.render(e)  # type: ignore[arg-type]
+
+    def render_inline(self, e: Expr) -> str:
+        self.inline.temps = 0
+        return self.inline.render(e)
+
+    def guard_notes(self, e: Expr, ind: int) -> None:
+        seen: list[str] = []
+        for n in walk(e):
+            if isinstance(n, Name) and n.kind == "guard" and n.name not in seen:
+                seen.append(n.name)
+        k = 0
+        while k < len(seen):  # guards named inside guards
+            for n in walk(self.spec.guard_by_name[seen[k]].expr):
+                if isinstance(n, Name) and n.kind == "guard" and n.name not in seen:
+                    seen.append(n.name)
+            k += 1
+        for name in seen:
+            g = self.spec.guard_by_name[name]
+            self.w.comment(f"{name} ({self.base}:{g.loc.line}): {g.description}", ind)
 
     def out_targets(self, o: Output) -> list[str]:
         seen: list[str] = []
@@ -347,23 +369,24 @@ class _Scalar:
             return
         for st in body:
             if isinstance(st, Assign):
-                w(f"{self.names[st.target]} = {self.render(st.expr)}", ind, self.at(st.loc.line))
+                w(f"{self.names[st.target]} = {self.render_inline(st.expr)}", ind, self.at(st.loc.line))
             elif isinstance(st, Apply):
                 o = self.spec.output_by_name[st.output]
-                targets = self.out_targets(o)
-                call = f"{self.names[o.name]}({', '.join(self.names[a] for a in self.out_args[o.name])})"
-                lhs = ", ".join(self.names[t] for t in targets)
-                w(f"{lhs} = {call}" if targets else call, ind, self.at(st.loc.line))
+                w.comment(f"apply {o.name} ({self.base}:{st.loc.line}): {o.description}", ind)
+                for a in o.assigns:
+                    w(f"{self.names[a.target]} = {self.render_inline(a.expr)}", ind, self.at(a.loc.line))
                 w(f'mode = "{o.state}"', ind)
             elif isinstance(st, If):
                 for k, (cond, branch) in enumerate(st.branches):
                     kw = "if" if k == 0 else "elif"
-                    w(f"{kw} {self.render(cond)}:", ind, self.at(cond.line or st.loc.line))
+                    self.guard_notes(cond, ind)
+                    w(f"{kw} {self.render_inline(cond)}:", ind, self.at(cond.line or st.loc.line))
                     self.stmts(branch, ind + 1)
                 orelse = st.orelse
                 while len(orelse) == 1 and isinstance(orelse[0], If):  # else: if ... -> elif
                     for cond, branch in orelse[0].branches:
-                        w(f"elif {self.render(cond)}:", ind, self.at(cond.line or orelse[0].loc.line))
+                        self.guard_notes(cond, ind)
+                        w(f"elif {self.render_inline(cond)}:", ind, self.at(cond.line or orelse[0].loc.line))
                         self.stmts(branch, ind + 1)
                     orelse = orelse[0].orelse
                 if orelse:

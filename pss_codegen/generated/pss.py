@@ -482,14 +482,23 @@ class Shield:
         try:
             # R0 (pss.yaml:136): Gear init — push throttle until the gearbox reports a gear
             if gear == 0:  # pss.yaml:138
-                throttle = y0()  # pss.yaml:139
+                # apply y0 (pss.yaml:139): Gear-init throttle while the reported gear is 0
+                throttle = alpha_init  # pss.yaml:127
                 mode = "z3"
             # R1 (pss.yaml:140): Speed limit (both released branches are identical)
-            if u1(speed):  # pss.yaml:142
-                throttle = y2()  # pss.yaml:143
+            # u1 (pss.yaml:100): Speed at or above the limit
+            if speed >= v_limit:  # pss.yaml:142
+                # apply y2 (pss.yaml:143): Throttle cut
+                throttle = 0.0  # pss.yaml:129
                 mode = "z2"
             # R2 (pss.yaml:144): Stall counter, no hysteresis
-            if u2(reverse, throttle, brake, speed):  # pss.yaml:146
+            # u2 (pss.yaml:104): Stalled — commanded throttle too small, no brake, speed below
+            # v_stall
+            # pss.yaml:146
+            if (
+                ((not reverse and throttle < eps_f) or (reverse and throttle < alpha_rev_th)) and
+                brake < eps_f and speed < v_stall
+            ):
                 stop_count = stop_count + 1  # pss.yaml:147
             else:
                 stop_count = 0  # pss.yaml:148
@@ -498,17 +507,20 @@ class Shield:
                 boost = True  # pss.yaml:152
             # R4 (pss.yaml:153): Boost output
             if boost:  # pss.yaml:155
-                throttle = y3()  # pss.yaml:156
+                # apply y3 (pss.yaml:156): Stall boost
+                throttle = alpha_boost  # pss.yaml:130
                 mode = "z3"
                 boot_step = boot_step + 1  # pss.yaml:156
             # R5 (pss.yaml:157): Boost release on duration or on the policy's brake; resets the
             # stall counter
-            if boot_step > T_boost or u3(brake):  # pss.yaml:159
+            # u3 (pss.yaml:111): The policy brakes
+            if boot_step > T_boost or brake > eps_f:  # pss.yaml:159
                 boot_step = 0  # pss.yaml:160
                 boost = False  # pss.yaml:160
                 stop_count = 0  # pss.yaml:160
             # R6 (pss.yaml:162): Target-alignment hysteresis counter and latch
-            if u4(x, x_goal, aligned, stop_intent):  # pss.yaml:164
+            # u4 (pss.yaml:115): At the target's x, or still latched and heading along the slot axis
+            if abs(x - x_goal) < delta_x or (aligned and stop_intent):  # pss.yaml:164
                 stop_intent_step = stop_intent_step + 1  # pss.yaml:165
             else:
                 if stop_intent_step > 0:  # pss.yaml:167
@@ -521,7 +533,11 @@ class Shield:
                 stop_intent = True  # pss.yaml:174
             # R7 (pss.yaml:175): Stop output
             if stop_intent:  # pss.yaml:177
-                throttle, brake, steer, reverse = y4()  # pss.yaml:178
+                # apply y4 (pss.yaml:178): Terminal stop
+                throttle = 0.0  # pss.yaml:131
+                brake = P_stop  # pss.yaml:131
+                steer = 0.0  # pss.yaml:131
+                reverse = True  # pss.yaml:131
                 mode = "z4"
                 wait_step = wait_step + 1  # pss.yaml:178
             # R8 (pss.yaml:179): Stop hold timeout
@@ -530,7 +546,8 @@ class Shield:
                 stop_intent = False  # pss.yaml:182
                 wait_step = 0  # pss.yaml:182
             # R9 (pss.yaml:183): Edge hysteresis counter (reads reverse after R7)
-            if u5(reverse, y, vy):  # pss.yaml:185
+            # u5 (pss.yaml:120): Moving forward toward -y beyond the low-y boundary
+            if not reverse and y < Y_boundary and vy < v_y_th:  # pss.yaml:185
                 near_edge_step = near_edge_step + 1  # pss.yaml:186
             elif near_edge_step > 0:  # pss.yaml:188
                 near_edge_step = near_edge_step - 1  # pss.yaml:189
@@ -542,7 +559,10 @@ class Shield:
                 near_edge = True  # pss.yaml:194
             # R11 (pss.yaml:195): Edge output
             if near_edge:  # pss.yaml:197
-                throttle, brake, reverse = y5()  # pss.yaml:198
+                # apply y5 (pss.yaml:198): Edge brake (steer untouched)
+                throttle = 0.0  # pss.yaml:132
+                brake = P_edge  # pss.yaml:132
+                reverse = True  # pss.yaml:132
                 mode = "z5"
                 avoid_out_step = avoid_out_step + 1  # pss.yaml:198
             # R12 (pss.yaml:199): Switch to recovery; the steer is chosen once, here
@@ -553,7 +573,11 @@ class Shield:
                 forced_reverse = True  # pss.yaml:207
             # R13 (pss.yaml:209): Recovery output (highest priority)
             if forced_reverse:  # pss.yaml:211
-                reverse, throttle, steer, brake = y6(steer_set)  # pss.yaml:212
+                # apply y6 (pss.yaml:212): Forced recovery
+                reverse = True  # pss.yaml:133
+                throttle = alpha_recover  # pss.yaml:133
+                steer = steer_set  # pss.yaml:133
+                brake = 0.0  # pss.yaml:133
                 mode = "z6"
                 forced_reverse_step = forced_reverse_step + 1  # pss.yaml:212
             elif forced_reverse_step > 0:  # pss.yaml:214

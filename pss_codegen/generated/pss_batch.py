@@ -130,6 +130,7 @@ PARAMETERS: dict[str, float | int | bool] = {
     "P_failsafe": P_failsafe,
 }
 MODE_DTYPE = np.int8
+_BRANCH_FREE_MIN = 4096  # lanes; below this a masked copy is cheaper
 
 
 class InputNameError(KeyError):
@@ -187,6 +188,30 @@ def _bool(a: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
         return v, np.ones(n, dtype=np.bool_)
     one = v == 1
     return one, one | (v == 0)
+
+
+def _put(dst: np.ndarray, value: Any, mask: np.ndarray) -> None:
+    """``dst[mask] = value[mask]`` in place, bit for bit (NaN payloads and -0.0 included).
+
+    Large partial masks take branch-free arithmetic (int: ``dst += mask * (value - dst)``,
+    exact modulo 2**64; bool: xor; float: the same on the IEEE bit patterns), which does
+    not slow down on random masks the way a masked copy does.
+    """
+    k = np.count_nonzero(mask)
+    if k == 0:
+        return
+    if k == dst.size:
+        np.copyto(dst, value)
+    elif dst.size < _BRANCH_FREE_MIN:
+        np.copyto(dst, value, where=mask)
+    elif dst.dtype.kind == "b":
+        dst ^= mask & (dst ^ value)
+    elif dst.dtype.kind == "i":
+        dst += mask * (value - dst)
+    else:
+        bits = dst.view(np.int64)
+        vbits = np.broadcast_to(np.asarray(value, dtype=np.float64), dst.shape).view(np.int64)
+        bits ^= -mask.view(np.int8).astype(np.int64) & (bits ^ vbits)
 
 
 def _sin_deg(a: Any) -> Any:
@@ -385,135 +410,134 @@ class BatchShield:
             _m1 = ok & (gear == 0)  # pss.yaml:138
             if _m1.any():
                 # apply y0: Gear-init throttle while the reported gear is 0 (pss.yaml:139)
-                np.copyto(throttle, alpha_init, where=_m1)
-                np.copyto(mode, 2, where=_m1)
+                _put(throttle, alpha_init, _m1)
+                _put(mode, 2, _m1)
             # R1 (pss.yaml:140): Speed limit (both released branches are identical)
             _m2 = ok & u1(speed)  # pss.yaml:142
             if _m2.any():
                 # apply y2: Throttle cut (pss.yaml:143)
-                np.copyto(throttle, 0.0, where=_m2)
-                np.copyto(mode, 1, where=_m2)
+                _put(throttle, 0.0, _m2)
+                _put(mode, 1, _m2)
             # R2 (pss.yaml:144): Stall counter, no hysteresis
             _m3 = ok & u2(reverse, throttle, brake, speed)  # pss.yaml:146
             if _m3.any():
-                np.copyto(stop_count, stop_count + 1, where=_m3)  # pss.yaml:147
+                _put(stop_count, stop_count + 1, _m3)  # pss.yaml:147
             _m4 = ok ^ _m3
             if _m4.any():
-                np.copyto(stop_count, 0, where=_m4)  # pss.yaml:148
+                _put(stop_count, 0, _m4)  # pss.yaml:148
             # R3 (pss.yaml:149): Boost trigger (latched)
             _m5 = ok & (stop_count > T_stall)  # pss.yaml:151
             if _m5.any():
-                np.copyto(boost, True, where=_m5)  # pss.yaml:152
+                _put(boost, True, _m5)  # pss.yaml:152
             # R4 (pss.yaml:153): Boost output
             _m6 = ok & boost  # pss.yaml:155
             if _m6.any():
                 # apply y3: Stall boost (pss.yaml:156)
-                np.copyto(throttle, alpha_boost, where=_m6)
-                np.copyto(mode, 2, where=_m6)
-                np.copyto(boot_step, boot_step + 1, where=_m6)  # pss.yaml:156
+                _put(throttle, alpha_boost, _m6)
+                _put(mode, 2, _m6)
+                _put(boot_step, boot_step + 1, _m6)  # pss.yaml:156
             # R5 (pss.yaml:157): Boost release on duration or on the policy's brake; resets the
             # stall counter
             _m7 = ok & ((boot_step > T_boost) | u3(brake))  # pss.yaml:159
             if _m7.any():
-                np.copyto(boot_step, 0, where=_m7)  # pss.yaml:160
-                np.copyto(boost, False, where=_m7)  # pss.yaml:160
-                np.copyto(stop_count, 0, where=_m7)  # pss.yaml:160
+                _put(boot_step, 0, _m7)  # pss.yaml:160
+                _put(boost, False, _m7)  # pss.yaml:160
+                _put(stop_count, 0, _m7)  # pss.yaml:160
             # R6 (pss.yaml:162): Target-alignment hysteresis counter and latch
             _m8 = ok & u4(x, x_goal, aligned, stop_intent)  # pss.yaml:164
             if _m8.any():
-                np.copyto(stop_intent_step, stop_intent_step + 1, where=_m8)  # pss.yaml:165
+                _put(stop_intent_step, stop_intent_step + 1, _m8)  # pss.yaml:165
             _m9 = ok ^ _m8
             if _m9.any():
                 _m10 = _m9 & (stop_intent_step > 0)  # pss.yaml:167
                 if _m10.any():
-                    np.copyto(stop_intent_step, stop_intent_step - 1, where=_m10)  # pss.yaml:168
+                    _put(stop_intent_step, stop_intent_step - 1, _m10)  # pss.yaml:168
                 _m11 = _m9 & (stop_intent_step == 0)  # pss.yaml:169
                 if _m11.any():
-                    np.copyto(stop_intent, False, where=_m11)  # pss.yaml:170
-                    np.copyto(wait_step, 0, where=_m11)  # pss.yaml:170
+                    _put(stop_intent, False, _m11)  # pss.yaml:170
+                    _put(wait_step, 0, _m11)  # pss.yaml:170
             # R6b (pss.yaml:171): Latch the stop while the hysteresis counter is positive
             _m12 = ok & (stop_intent_step > 0)  # pss.yaml:173
             if _m12.any():
-                np.copyto(stop_intent, True, where=_m12)  # pss.yaml:174
+                _put(stop_intent, True, _m12)  # pss.yaml:174
             # R7 (pss.yaml:175): Stop output
             _m13 = ok & stop_intent  # pss.yaml:177
             if _m13.any():
                 # apply y4: Terminal stop (pss.yaml:178)
-                np.copyto(throttle, 0.0, where=_m13)
-                np.copyto(brake, P_stop, where=_m13)
-                np.copyto(steer, 0.0, where=_m13)
-                np.copyto(reverse, True, where=_m13)
-                np.copyto(mode, 3, where=_m13)
-                np.copyto(wait_step, wait_step + 1, where=_m13)  # pss.yaml:178
+                _put(throttle, 0.0, _m13)
+                _put(brake, P_stop, _m13)
+                _put(steer, 0.0, _m13)
+                _put(reverse, True, _m13)
+                _put(mode, 3, _m13)
+                _put(wait_step, wait_step + 1, _m13)  # pss.yaml:178
             # R8 (pss.yaml:179): Stop hold timeout
             _m14 = ok & (wait_step > T_stop)  # pss.yaml:181
             if _m14.any():
-                np.copyto(stop_intent_step, 0, where=_m14)  # pss.yaml:182
-                np.copyto(stop_intent, False, where=_m14)  # pss.yaml:182
-                np.copyto(wait_step, 0, where=_m14)  # pss.yaml:182
+                _put(stop_intent_step, 0, _m14)  # pss.yaml:182
+                _put(stop_intent, False, _m14)  # pss.yaml:182
+                _put(wait_step, 0, _m14)  # pss.yaml:182
             # R9 (pss.yaml:183): Edge hysteresis counter (reads reverse after R7)
             _m15 = ok & u5(reverse, y, vy)  # pss.yaml:185
             if _m15.any():
-                np.copyto(near_edge_step, near_edge_step + 1, where=_m15)  # pss.yaml:186
+                _put(near_edge_step, near_edge_step + 1, _m15)  # pss.yaml:186
             _m16 = ok ^ _m15
             _m17 = _m16 & (near_edge_step > 0)  # pss.yaml:188
             if _m17.any():
-                np.copyto(near_edge_step, near_edge_step - 1, where=_m17)  # pss.yaml:189
+                _put(near_edge_step, near_edge_step - 1, _m17)  # pss.yaml:189
             _m18 = _m16 ^ _m17
             if _m18.any():
-                np.copyto(near_edge_step, 0, where=_m18)  # pss.yaml:190
-                np.copyto(near_edge, False, where=_m18)  # pss.yaml:190
+                _put(near_edge_step, 0, _m18)  # pss.yaml:190
+                _put(near_edge, False, _m18)  # pss.yaml:190
             # R10 (pss.yaml:191): Edge trigger (latched), on the T_edge-th qualifying tick
             _m19 = ok & (near_edge_step >= T_edge)  # pss.yaml:193
             if _m19.any():
-                np.copyto(near_edge, True, where=_m19)  # pss.yaml:194
+                _put(near_edge, True, _m19)  # pss.yaml:194
             # R11 (pss.yaml:195): Edge output
             _m20 = ok & near_edge  # pss.yaml:197
             if _m20.any():
                 # apply y5: Edge brake (steer untouched) (pss.yaml:198)
-                np.copyto(throttle, 0.0, where=_m20)
-                np.copyto(brake, P_edge, where=_m20)
-                np.copyto(reverse, True, where=_m20)
-                np.copyto(mode, 4, where=_m20)
-                np.copyto(avoid_out_step, avoid_out_step + 1, where=_m20)  # pss.yaml:198
+                _put(throttle, 0.0, _m20)
+                _put(brake, P_edge, _m20)
+                _put(reverse, True, _m20)
+                _put(mode, 4, _m20)
+                _put(avoid_out_step, avoid_out_step + 1, _m20)  # pss.yaml:198
             # R12 (pss.yaml:199): Switch to recovery; the steer is chosen once, here
             _m21 = ok & (avoid_out_step > T_edge)  # pss.yaml:201
             if _m21.any():
-                np.copyto(avoid_out_step, 0, where=_m21)  # pss.yaml:204
-                # pss.yaml:205
-                np.copyto(steer_set, np.where(x < x_goal, theta_max, -theta_max), where=_m21)
-                np.copyto(near_edge, False, where=_m21)  # pss.yaml:206
-                np.copyto(forced_reverse, True, where=_m21)  # pss.yaml:207
+                _put(avoid_out_step, 0, _m21)  # pss.yaml:204
+                _put(steer_set, np.where(x < x_goal, theta_max, -theta_max), _m21)  # pss.yaml:205
+                _put(near_edge, False, _m21)  # pss.yaml:206
+                _put(forced_reverse, True, _m21)  # pss.yaml:207
             # R13 (pss.yaml:209): Recovery output (highest priority)
             _m22 = ok & forced_reverse  # pss.yaml:211
             if _m22.any():
                 # apply y6: Forced recovery (pss.yaml:212)
-                np.copyto(reverse, True, where=_m22)
-                np.copyto(throttle, alpha_recover, where=_m22)
-                np.copyto(steer, steer_set, where=_m22)
-                np.copyto(brake, 0.0, where=_m22)
-                np.copyto(mode, 5, where=_m22)
-                np.copyto(forced_reverse_step, forced_reverse_step + 1, where=_m22)  # pss.yaml:212
+                _put(reverse, True, _m22)
+                _put(throttle, alpha_recover, _m22)
+                _put(steer, steer_set, _m22)
+                _put(brake, 0.0, _m22)
+                _put(mode, 5, _m22)
+                _put(forced_reverse_step, forced_reverse_step + 1, _m22)  # pss.yaml:212
             _m23 = ok ^ _m22
             _m24 = _m23 & (forced_reverse_step > 0)  # pss.yaml:214
             if _m24.any():
-                np.copyto(forced_reverse_step, forced_reverse_step - 1, where=_m24)  # pss.yaml:215
+                _put(forced_reverse_step, forced_reverse_step - 1, _m24)  # pss.yaml:215
             _m25 = _m23 ^ _m24
             if _m25.any():
-                np.copyto(forced_reverse_step, 0, where=_m25)  # pss.yaml:216
-                np.copyto(forced_reverse, False, where=_m25)  # pss.yaml:216
+                _put(forced_reverse_step, 0, _m25)  # pss.yaml:216
+                _put(forced_reverse, False, _m25)  # pss.yaml:216
             # R14 (pss.yaml:218): Recovery timeout
             _m26 = ok & (forced_reverse_step > T_recover)  # pss.yaml:220
             if _m26.any():
-                np.copyto(forced_reverse, False, where=_m26)  # pss.yaml:221
-                np.copyto(forced_reverse_step, 0, where=_m26)  # pss.yaml:221
+                _put(forced_reverse, False, _m26)  # pss.yaml:221
+                _put(forced_reverse_step, 0, _m26)  # pss.yaml:221
             bad = ~ok
             if bad.any():
-                np.copyto(throttle, 0.0, where=bad)
-                np.copyto(brake, P_failsafe, where=bad)
-                np.copyto(steer, 0.0, where=bad)
-                np.copyto(reverse, False, where=bad)
-                np.copyto(mode, 6, where=bad)
+                _put(throttle, 0.0, bad)
+                _put(brake, P_failsafe, bad)
+                _put(steer, 0.0, bad)
+                _put(reverse, False, bad)
+                _put(mode, 6, bad)
         return {
             "throttle": throttle,
             "brake": brake,
