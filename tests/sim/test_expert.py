@@ -13,6 +13,9 @@ from sim.evaluate import EvalConfig, evaluate
 from sim.expert import ExpertPolicy
 from sim.judge import Outcome
 
+# the expert plans with rsplan (to be declared in pyproject); skip loudly until it is
+RSPLAN = pytest.importorskip("rsplan", reason="rsplan not installed: pip install rsplan")
+
 
 def test_expert_parks_on_a_few_attempts():
     run = evaluate(ExpertPolicy, EvalConfig(rounds=1, tasks=16, poses=(0, 5), progress=False))

@@ -10,6 +10,9 @@ from sim.expert import ExpertPolicy
 from sim.judge import Outcome
 from sim.shield import ShieldAdapter, ShieldUnavailable
 
+# the expert plans with rsplan (to be declared in pyproject); skip loudly until it is
+RSPLAN = pytest.importorskip("rsplan", reason="rsplan not installed: pip install rsplan")
+
 
 def _adapter(n: int, backend: str = "auto") -> ShieldAdapter:
     try:
