@@ -26,11 +26,14 @@ def import_source(source: str, module_name: str, filename: str) -> types.ModuleT
     mod = types.ModuleType(module_name)
     mod.__file__ = filename
     code = compile(source, filename, "exec")
-    sys.modules[module_name] = mod  # dataclasses/typing look the module up while executing
+    # registered under a name derived from the source's hash, so inspect, pickle and typing find
+    # it; the same spec built twice yields the same name (bounded by the distinct specs built)
+    sys.modules[module_name] = mod
     try:
         exec(code, mod.__dict__)  # the text was just generated from a validated spec
-    finally:
+    except BaseException:
         del sys.modules[module_name]
+        raise
     return mod
 
 

@@ -12,7 +12,7 @@ import re
 import textwrap
 from pathlib import Path
 
-from pss_spec.expr import Expr, Name, walk
+from pss_spec.expr import Cond, Expr, Name, walk
 from pss_spec.model import Apply, Assign, If, Output, Spec, Stmt
 
 from .emit import (
@@ -113,9 +113,6 @@ class _Scalar:
         w("  the result holds the command channels, ``mode`` (the state of the last output applied)")
         w("  and ``failsafe`` False.")
         w('"""')
-        w()
-        w("# The rules keep the spec's if/else shape and __slots__ the spec's order:")
-        w("# ruff: noqa: SIM108, RUF023")
         w()
         w("from __future__ import annotations")
         w()
@@ -284,7 +281,6 @@ class _Scalar:
         w("PARAMETERS = PARAMETERS", 1)
         w("MODES = MODES", 1)
         w("VARIABLES = VARIABLES", 1)
-        w.seq("__slots__ = ", [f'"{self.names[v.name]}"' for v in s.variables], 1)
         w()
         w("def __init__(self) -> None:", 1)
         w("self.reset()", 2)
@@ -376,6 +372,15 @@ class _Scalar:
                 for a in o.assigns:
                     w(f"{self.names[a.target]} = {self.render_inline(a.expr)}", ind, self.at(a.loc.line))
                 w(f'mode = "{o.state}"', ind)
+            elif isinstance(st, If) and _ternary_shaped(st):
+                # if c: v = a / else: v = b  ->  v = a if c else b (the same evaluation)
+                then, other = st.branches[0][1][0], st.orelse[0]
+                assert isinstance(then, Assign) and isinstance(other, Assign)
+                cond = st.branches[0][0]
+                self.guard_notes(cond, ind)
+                e = Cond(cond, then.expr, other.expr, line=cond.line, col=cond.col, ty=then.expr.ty)
+                lines = f"{self.base}:{cond.line or st.loc.line},{then.loc.line},{other.loc.line}"
+                w(f"{self.names[then.target]} = {self.render_inline(e)}", ind, f"# {lines}")
             elif isinstance(st, If):
                 for k, (cond, branch) in enumerate(st.branches):
                     kw = "if" if k == 0 else "elif"
@@ -405,6 +410,14 @@ class _Scalar:
         used = [f for f in ("copysign", "cos", "inf", "isfinite", "isnan", "nan", "radians", "sin", "sqrt")
                 if re.search(rf"\b{f}\b", body)]
         return text.replace("@MATH@", ", ".join(used))
+
+
+def _ternary_shaped(st: If) -> bool:
+    """``if c: v = a else: v = b`` (written as a conditional expression, as ruff SIM108 asks)."""
+    if len(st.branches) == 1 and len(st.branches[0][1]) == 1 and len(st.orelse) == 1:
+        a, b = st.branches[0][1][0], st.orelse[0]
+        return isinstance(a, Assign) and isinstance(b, Assign) and a.target == b.target
+    return False
 
 
 def generate_scalar(spec: Spec, path: str | None = None) -> str:

@@ -22,9 +22,6 @@ Behaviour of ``Shield.step(inputs)`` (the semantics of ``pss_spec.interp``):
   and ``failsafe`` False.
 """
 
-# The rules keep the spec's if/else shape and __slots__ the spec's order:
-# ruff: noqa: SIM108, RUF023
-
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -328,20 +325,6 @@ class Shield:
     PARAMETERS = PARAMETERS
     MODES = MODES
     VARIABLES = VARIABLES
-    __slots__ = (
-        "stop_count",
-        "boost",
-        "boot_step",
-        "stop_intent_step",
-        "stop_intent",
-        "wait_step",
-        "near_edge_step",
-        "near_edge",
-        "avoid_out_step",
-        "steer_set",
-        "forced_reverse",
-        "forced_reverse_step",
-    )
 
     def __init__(self) -> None:
         self.reset()
@@ -494,14 +477,11 @@ class Shield:
             # R2 (pss.yaml:144): Stall counter, no hysteresis
             # u2 (pss.yaml:104): Stalled — commanded throttle too small, no brake, speed below
             # v_stall
-            # pss.yaml:146
-            if (
-                ((not reverse and throttle < eps_f) or (reverse and throttle < alpha_rev_th)) and
-                brake < eps_f and speed < v_stall
-            ):
-                stop_count = stop_count + 1  # pss.yaml:147
-            else:
-                stop_count = 0  # pss.yaml:148
+            # pss.yaml:146,147,148
+            stop_count = (
+                stop_count + 1 if ((not reverse and throttle < eps_f) or (reverse and throttle <
+                alpha_rev_th)) and brake < eps_f and speed < v_stall else 0
+            )
             # R3 (pss.yaml:149): Boost trigger (latched)
             if stop_count > T_stall:  # pss.yaml:151
                 boost = True  # pss.yaml:152
