@@ -1,0 +1,308 @@
+"""Run every analysis on a spec and collect the findings (diagnostics as data)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from pss_spec.model import Apply, Assign, If, Loc, Spec
+
+from .abstract import Abstraction, Unsupported, abstract
+from .explore import Graph, explore
+from .props import Tick, Verdict, check_property, replay
+
+__all__ = ["ANALYSES", "Finding", "Result", "run_check"]
+
+ANALYSES = ("reach", "overlap", "dead", "counters", "liveness", "properties")
+
+
+@dataclass
+class Finding:
+    severity: str  # error | warning | note
+    code: str
+    message: str
+    loc: Loc
+    details: list[str] = field(default_factory=list)
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def sort_key(self) -> tuple[int, int, str]:
+        return (self.loc.line, self.loc.col, self.code)
+
+
+@dataclass
+class Result:
+    spec: Spec
+    findings: list[Finding]
+    verdicts: list[Verdict]
+    stats: dict[str, Any]
+    timings: dict[str, float]
+    unknown: bool
+
+    @property
+    def exit_code(self) -> int:
+        if any(f.severity == "error" for f in self.findings):
+            return 1
+        if self.unknown:
+            return 3
+        return 0
+
+
+def _spec_loc(spec: Spec) -> Loc:
+    return Loc(spec.file, 1, 1)
+
+
+def fmt_inputs(spec: Spec, inp: dict[str, Any]) -> str:
+    parts = []
+    for i in spec.inputs:
+        v = inp[i.name]
+        u = "" if i.type.unit.dimensionless else f" {i.type.unit}"
+        parts.append(f"{i.name}={_num(v)}{u}")
+    return ", ".join(parts)
+
+
+def _num(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def fmt_state(st: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={_num(v)}" for k, v in st.items())
+
+
+def trace_table(spec: Spec, trace: list[Tick]) -> list[str]:
+    """Tick-by-tick table: inputs, discrete state after the tick, outputs and mode."""
+    rows = []
+    for i, t in enumerate(trace):
+        changed = {k: v for k, v in t.after.items() if t.before.get(k) != v}
+        outs = ", ".join(f"{c}={_num(t.outputs[c])}" for c in spec.commands)
+        rows.append(f"  tick {i + 1}: inputs[{fmt_inputs(spec, t.inputs)}]")
+        rows.append(f"          -> mode={t.outputs['mode']} out[{outs}] state changes[{fmt_state(changed)}]")
+    return rows
+
+
+def _witness(g: Graph, ab: Abstraction, edge: int) -> tuple[list[Tick], dict[str, Any], dict[str, Any]]:
+    src = int(g.src[edge])
+    steps = [*g.path(src), (src, int(g.cls[edge]))]
+    trace = replay(g.spec, [dict(ab.classes[c].inputs) for _n, c in steps])
+    return trace, g.state(src), ab.classes[int(g.cls[edge])].inputs
+
+
+def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_000_000,
+              timeout_ms: int = 10_000) -> Result:
+    timings: dict[str, float] = {}
+    findings: list[Finding] = []
+    verdicts: list[Verdict] = []
+    unknown = False
+    t = time.perf_counter()
+    props = [e for p in spec.properties for e in ((p.expr, p.trigger) if p.trigger is not None else (p.expr,))]
+    try:
+        ab = abstract(spec, props, timeout_ms)
+    except Unsupported as exc:
+        findings.append(Finding("warning", "unsupported", f"exact abstraction not possible: {exc}", _spec_loc(spec)))
+        return Result(spec, findings, [], {}, timings, True)
+    timings["abstraction"] = time.perf_counter() - t
+    if not ab.complete or ab.problems:
+        unknown = True
+        findings.append(Finding("warning", "unknown", "input-class enumeration incomplete (solver unknown)",
+                                _spec_loc(spec), list(ab.problems)))
+    t = time.perf_counter()
+    eprops: list[tuple[str, Any]] = []
+    for p in spec.properties:
+        eprops.append((p.id, p.expr))
+        if p.trigger is not None:
+            eprops.append((p.id + "/trigger", p.trigger))
+    g = explore(ab, eprops, max_states=max_states)
+    timings["exploration"] = time.perf_counter() - t
+    if g.truncated:
+        unknown = True
+        findings.append(Finding("warning", "truncated", f"exploration stopped at {g.n_states} states "
+                                f"(--max-states {max_states}); proofs below are 'unknown'", _spec_loc(spec)))
+    if g.omega_unsound:
+        unknown = True
+        findings.append(Finding("warning", "unknown", "saturation changed a branch decision for "
+                                + ", ".join(g.omega_unsound), _spec_loc(spec)))
+    stats: dict[str, Any] = {"classes": len(ab.classes), "features": len(ab.features), "states": g.n_states,
+                             "transitions": int((g.mode >= 0).sum()) + int((g.mode < 0).sum()),
+                             "depth": int(g.depth.max()), "saturated": {v: g.caps[v] for v, om in
+                                                                     g.omega_nodes.items() if len(om)},
+                             "truncated": g.truncated}
+    loc0 = _spec_loc(spec)
+    t = time.perf_counter()
+    if "reach" in only:
+        findings.append(Finding("note", "reach", f"{g.n_states} reachable discrete states, {g.n_edges} "
+                                f"transitions over {len(ab.classes)} input classes ({len(ab.features)} features)"
+                                + (" [over-approximate: saturated " + ", ".join(stats["saturated"]) + "]"
+                                   if stats["saturated"] else ""), loc0,
+                                [f"feature: {f}" for f in ab.feature_text]))
+        seen_modes = set(np.unique(g.mode[g.mode >= 0]).tolist())
+        for i, st in enumerate(spec.states):
+            if spec.modes.index(st.name) not in seen_modes:
+                findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
+                                        f"({st.title}) is never entered", st.loc,
+                                        data={"state": st.name, "exact": not g.truncated}))
+            del i
+    timings["reach"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if "dead" in only:
+        _dead(g, ab, findings)
+    timings["dead"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if "overlap" in only:
+        _overlaps(g, ab, findings)
+    timings["overlap"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if "counters" in only:
+        _counters(g, ab, findings)
+    timings["counters"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if "liveness" in only and not g.truncated:
+        _liveness(g, ab, findings)
+    timings["liveness"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if "properties" in only:
+        for p in spec.properties:
+            v = check_property(g, ab, p)
+            verdicts.append(v)
+            if v.verdict == "unknown":
+                unknown = True
+            sev = "error" if v.is_error else "note"
+            exp = f" (expected {p.expect})" if p.expect else ""
+            msg = f"property {p.id} ({p.kind}) {v.verdict}{exp}"
+            if p.description:
+                msg += f": {p.description}"
+            det = [v.detail] + ([f"tags: {', '.join(v.tags)}"] if v.tags else []) + trace_table(spec, v.trace)
+            findings.append(Finding(sev if v.verdict != "unknown" else "warning", "property", msg, p.loc, det,
+                                    {"id": p.id, "verdict": v.verdict, "expect": p.expect,
+                                     "ticks": len(v.trace), "tags": v.tags}))
+    timings["properties"] = time.perf_counter() - t
+    findings.sort(key=Finding.sort_key)
+    return Result(spec, findings, verdicts, stats, timings, unknown)
+
+
+def _stmt_loc(s: Any) -> Loc:
+    return s.loc  # type: ignore[no-any-return]
+
+
+def _dead(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+    spec = g.spec
+    for sid, (s, label) in enumerate(g.stmts):
+        if g.stmt_ran[sid] < 0:
+            what = (f"apply {s.output}" if isinstance(s, Apply) else
+                    f"update {s.target}" if isinstance(s, Assign) else "if")
+            findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute",
+                                    _stmt_loc(s), data={"rule": label}))
+        if isinstance(s, Apply) and g.stmt_ran[sid] >= 0:
+            o = spec.output_by_name[s.output]
+            wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer_edge]
+            if o.assigns and not wins:
+                e = int(g.stmt_ran[sid])
+                from .explore import edge_step
+                res = edge_step(g, ab, e)
+                winners = sorted({g.stmts[int(res.last_writer[a.target][0])][1] for a in o.assigns
+                                  if res.last_writer[a.target][0] >= 0})
+                findings.append(Finding("warning", "dead-override",
+                                        f"{label}: override {s.output} runs but never takes effect: every channel "
+                                        f"it writes is always overwritten later (e.g. by {', '.join(winners)})",
+                                        _stmt_loc(s), data={"output": s.output}))
+        if isinstance(s, If):
+            for bi, (_c, br) in enumerate(s.branches):
+                if br and g.stmt_ran[g.stmts.index((br[0], f"{label}/branch{bi}"))] < 0:
+                    pass  # reported through the branch's first statement
+
+
+def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+    spec = g.spec
+    for (a, b, ch), e in sorted(g.overlaps.items()):
+        sa, la = g.stmts[a]
+        sb, lb = g.stmts[b]
+        trace, st, inp = _witness(g, ab, e)
+        last = trace[-1]
+        assert isinstance(sa, Apply) and isinstance(sb, Apply)
+        msg = (f"{la} ({sa.output}) and {lb} ({sb.output}) both hold in one tick and write different "
+               f"values to '{ch}'; {lb} wins by the declared order (out {ch}={_num(last.outputs[ch])})")
+        det = [f"{spec.file}:{sa.loc.line}: {la} apply {sa.output}",
+               f"{spec.file}:{sb.loc.line}: {lb} apply {sb.output}",
+               f"witness inputs: {fmt_inputs(spec, inp)}", f"discrete state: {fmt_state(st)}",
+               "tick-by-tick inputs from reset:", *trace_table(spec, trace)]
+        findings.append(Finding("warning", "overlap", msg, sb.loc, det,
+                                {"first": la, "second": lb, "channel": ch, "winner": lb,
+                                 "inputs": inp, "state": st, "ticks": len(trace)}))
+
+
+def _counters(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+    spec = g.spec
+    for v, om in g.omega_nodes.items():
+        if not len(om):
+            continue
+        var = spec.variable_by_name[v]
+        inc = g.inc_at_omega[v]
+        dg: nx.DiGraph = nx.DiGraph()
+        dg.add_edges_from(zip(g.src[inc].tolist(), g.dst[inc].tolist(), strict=True))
+        try:
+            cyc = nx.find_cycle(dg)
+        except nx.NetworkXNoCycle:
+            cyc = []
+        first = int(om[np.argmin(g.depth[om])])
+        path = g.path(first)
+        trace = replay(spec, [dict(ab.classes[c].inputs) for _n, c in path])
+        if cyc:
+            classes = []
+            for a, b in cyc:
+                m = np.nonzero((g.src[inc] == a) & (g.dst[inc] == b))[0][0]
+                classes.append(int(g.cls[inc[m]]))
+            det = ["input pattern: reach the cap with the ticks below, then repeat the cycle:"] + \
+                trace_table(spec, trace) + [f"  repeat: {fmt_inputs(spec, ab.classes[c].inputs)}" for c in classes]
+            findings.append(Finding("warning", "unbounded-counter",
+                                    f"counter {v} can grow without bound (a cycle of ticks increments it forever); "
+                                    f"exploration saturates it at {g.caps[v]} (= '{g.caps[v]} or more'); "
+                                    f"verdicts through those states are tagged saturated:{v}", var.loc, det,
+                                    {"counter": v, "cap": g.caps[v], "unbounded": True}))
+        else:
+            findings.append(Finding("note", "saturated-counter",
+                                    f"counter {v} reaches the saturation cap {g.caps[v]} (bounded: no tick cycle "
+                                    f"keeps incrementing it there); values above {g.caps[v]} are merged",
+                                    var.loc, trace_table(spec, trace), {"counter": v, "cap": g.caps[v],
+                                                                       "unbounded": False}))
+
+
+def _liveness(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+    spec = g.spec
+    z = spec.modes.index(spec.default_state)
+    n = g.n_states
+    ok = np.zeros(n, dtype=bool)
+    seeds = np.unique(g.src[g.mode == z])
+    ok[seeds] = True
+    valid = g.dst >= 0
+    src, dst = g.src[valid], g.dst[valid]
+    order = np.argsort(dst, kind="stable")
+    ds = dst[order]
+    starts = np.searchsorted(ds, np.arange(n + 1))
+    frontier = seeds
+    while len(frontier):
+        idx = np.concatenate([order[starts[x]:starts[x + 1]] for x in frontier.tolist()]) \
+            if len(frontier) < 2000 else order[np.isin(ds, frontier)]
+        pre = np.unique(src[idx])
+        pre = pre[~ok[pre]]
+        ok[pre] = True
+        frontier = pre
+    bad = np.nonzero(~ok)[0]
+    if len(bad):
+        b = int(bad[np.argmin(g.depth[bad])])
+        trace = replay(spec, [dict(ab.classes[c].inputs) for _n, c in g.path(b)])
+        findings.append(Finding("warning", "no-return", f"{len(bad)} reachable states from which "
+                                f"{spec.default_state} can never be reached again", spec.states[0].loc,
+                                [f"e.g. {fmt_state(g.state(b))}, reached by:", *trace_table(spec, trace)],
+                                {"count": len(bad)}))
+    else:
+        findings.append(Finding("note", "no-return", f"{spec.default_state} is reachable again from every "
+                                "reachable state", spec.states[0].loc, data={"count": 0}))
+    # totality: the sequential semantics is total by construction (no rule applies -> default)
+    findings.append(Finding("note", "totality", f"total by construction: a tick where no rule applies "
+                            f"reports the default state {spec.default_state}", Loc(spec.file, 1, 1)))

@@ -1,0 +1,63 @@
+"""``pss-check [SPEC] [--format text|json|sarif|junit] [--only ANALYSIS ...] [--timings]
+[--save-traces DIR] [--max-states N]``.
+
+Exit codes: 0 no error-level finding; 1 error-level findings (a property refuted or an
+``expect:`` not met); 2 invalid spec (printed as file:line:col) or bad usage; 3 some verdict
+unknown (solver timeout, truncated exploration, unreplayable counterexample) and no error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pss_spec import DEFAULT_SPEC, SpecError, load
+
+from .check import ANALYSES, run_check
+from .report import render
+from .traces import write_traces
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"pss-check: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = _Parser(prog="pss-check", description="Check a PSS spec: overlaps, reachability, properties.")
+    ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
+    ap.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
+    ap.add_argument("--only", nargs="+", choices=ANALYSES, metavar="ANALYSIS",
+                    help=f"run only these analyses ({', '.join(ANALYSES)})")
+    ap.add_argument("--timings", action="store_true", help="print the time of each analysis")
+    ap.add_argument("--save-traces", type=Path, metavar="DIR", help="write counterexamples (JSONL + pytest)")
+    ap.add_argument("--max-states", type=int, default=2_000_000, help="exploration budget (default 2e6)")
+    ap.add_argument("--timeout-ms", type=int, default=10_000, help="z3 timeout per query")
+    ap.add_argument("-o", "--output", type=Path, help="write the report here instead of stdout")
+    args = ap.parse_args(argv)
+    try:
+        spec = load(args.spec)
+    except SpecError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"pss-check: error: {exc}", file=sys.stderr)
+        return 2
+    result = run_check(spec, tuple(args.only) if args.only else ANALYSES, args.max_states, args.timeout_ms)
+    text = render(result, args.format, args.timings)
+    if args.output:
+        args.output.write_text(text)
+    else:
+        sys.stdout.write(text)
+    if args.save_traces:
+        write_traces(spec, result.verdicts, args.save_traces)
+    return result.exit_code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,238 @@
+"""Properties on the explored graph: proofs, and shortest counterexamples as tick tables.
+
+* ``invariant``: every edge (tick) of the reachable graph satisfies ``expr``; else the edge
+  with the shallowest source is the shortest counterexample (BFS order).
+* ``reachable``: some edge satisfies ``expr`` (shortest witness), else unreachable.
+* ``response``: a product of the graph with a monitor holding the oldest pending
+  obligation's remaining ticks (a trigger at tick t needs ``expr`` at some tick t..t+N),
+  explored breadth-first, so the counterexample found is a shortest one.
+
+Every counterexample is replayed through the reference interpreter (or the generated Shield
+when it exists) and re-evaluated; one that does not reproduce (possible only through a
+saturated counter, see :mod:`pss_check.explore`) becomes ``unknown``.
+A truncated exploration (``--max-states``) can still refute; its proofs become ``unknown``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from pss_spec.interp import Interpreter
+from pss_spec.model import Property, Spec
+
+from .abstract import Abstraction
+from .explore import Graph
+from .vec import VecEval
+
+__all__ = ["Tick", "Verdict", "check_property", "replay"]
+
+
+@dataclass
+class Tick:
+    inputs: dict[str, Any]
+    before: dict[str, Any]
+    after: dict[str, Any]
+    outputs: dict[str, Any]
+
+
+@dataclass
+class Verdict:
+    prop: Property
+    verdict: str  # proved | refuted | reachable | unreachable | unknown
+    trace: list[Tick] = field(default_factory=list)
+    detail: str = ""
+    tags: list[str] = field(default_factory=list)
+    replayed: bool = False
+
+    @property
+    def failed_expectation(self) -> bool:
+        exp = _norm_expect(self.prop)
+        return bool(exp) and self.verdict != "unknown" and self.verdict != exp
+
+    @property
+    def is_error(self) -> bool:
+        if self.verdict == "unknown":
+            return False
+        exp = _norm_expect(self.prop)
+        if exp:
+            return self.verdict != exp
+        return self.verdict in ("refuted", "unreachable")
+
+
+def _norm_expect(p: Property) -> str:
+    e = p.expect
+    if p.kind == "reachable":
+        return {"proved": "reachable", "refuted": "unreachable"}.get(e, e)
+    return {"reachable": "refuted", "unreachable": "proved"}.get(e, e)
+
+
+def replay(spec: Spec, inputs: list[dict[str, Any]]) -> list[Tick]:
+    """Run ``inputs`` from reset through the reference interpreter."""
+    it = Interpreter(spec)
+    out: list[Tick] = []
+    for inp in inputs:
+        before = it.snapshot()
+        o = it.step(inp)
+        out.append(Tick(dict(inp), before, it.snapshot(), o))
+    return out
+
+
+def eval_on_tick(spec: Spec, e: Any, t: Tick) -> bool:
+    arr = {k: np.array([v]) for k, v in t.inputs.items()}
+    ev = VecEval(spec, inputs=arr)
+    ev.state = {k: np.array([v]) for k, v in t.after.items()}
+    ev.pre = {k: np.array([v]) for k, v in t.before.items()}
+    ev.out = {c: np.array([t.outputs[c]]) for c in spec.commands}
+    ev.mode = np.array([spec.modes.index(t.outputs["mode"])], dtype=np.int8)
+    return bool(np.asarray(ev.visit(e)).reshape(-1)[0])
+
+
+def _trace_inputs(g: Graph, ab: Abstraction, steps: list[tuple[int, int]]) -> list[dict[str, Any]]:
+    return [dict(ab.classes[c].inputs) for _n, c in steps]
+
+
+def _tags(g: Graph, nodes: list[int]) -> list[str]:
+    tags = []
+    for v, om in g.omega_nodes.items():
+        if len(om) and np.isin(np.asarray(nodes), om).any():
+            tags.append(f"saturated:{v}>={g.caps[v]}")
+    return tags
+
+
+def _global_tags(g: Graph) -> list[str]:
+    return [f"saturated:{v}>={g.caps[v]}" for v, om in g.omega_nodes.items() if len(om)]
+
+
+def check_property(g: Graph, ab: Abstraction, p: Property) -> Verdict:
+    valid = g.mode >= 0
+    if p.kind in ("invariant", "reachable"):
+        bits = g.props[p.id]
+        hit = valid & (~bits if p.kind == "invariant" else bits)
+        if not hit.any():
+            if g.truncated or not ab.complete:
+                return Verdict(p, "unknown", detail="exploration truncated (--max-states) or input classes "
+                               "incomplete: no violation found in the explored part"
+                               if p.kind == "invariant" else "not reached in the explored part",
+                               tags=_global_tags(g))
+            return Verdict(p, "proved" if p.kind == "invariant" else "unreachable",
+                           detail=f"exhaustive over {g.n_states} states and {g.n_edges} transitions",
+                           tags=_global_tags(g))
+        edges = np.nonzero(hit)[0]
+        best = edges[np.argmin(g.depth[g.src[edges]])]
+        steps = [*g.path(int(g.src[best])), (int(g.src[best]), int(g.cls[best]))]
+        return _confirm(g, ab, p, steps, "refuted" if p.kind == "invariant" else "reachable")
+    return _response(g, ab, p)
+
+
+def _confirm(g: Graph, ab: Abstraction, p: Property, steps: list[tuple[int, int]], verdict: str) -> Verdict:
+    spec = g.spec
+    trace = replay(spec, _trace_inputs(g, ab, steps))
+    last = trace[-1]
+    ok = True
+    if p.kind == "invariant":
+        ok = not eval_on_tick(spec, p.expr, last)
+    elif p.kind == "reachable":
+        ok = eval_on_tick(spec, p.expr, last)
+    else:
+        ok = _response_violated(spec, p, trace)
+    tags = _tags(g, [n for n, _c in steps])
+    if not ok:
+        return Verdict(p, "unknown", trace, "the abstract counterexample does not replay (saturated counter)",
+                       tags)
+    return Verdict(p, verdict, trace, f"shortest counterexample: {len(trace)} ticks" if verdict == "refuted"
+                   else f"shortest witness: {len(trace)} ticks", tags, replayed=True)
+
+
+def _response_violated(spec: Spec, p: Property, trace: list[Tick]) -> bool:
+    pend: int | None = None
+    for t in trace:
+        if t.outputs.get("failsafe"):
+            continue
+        ex = eval_on_tick(spec, p.expr, t)
+        tr = eval_on_tick(spec, p.trigger, t)
+        if ex:
+            pend = None
+        elif pend is not None:
+            if pend == 1:
+                return True
+            pend -= 1
+        elif tr:
+            if p.within == 0:
+                return True
+            pend = p.within
+    return False
+
+
+def _response(g: Graph, ab: Abstraction, p: Property) -> Verdict:
+    trig = g.props[p.id + "/trigger"]
+    ex = g.props[p.id]
+    N = p.within
+    valid = (g.mode >= 0) | True  # saturation duplicates carry no bits: use the original's
+    n = g.n_states
+    # CSR over edges (duplicates from saturation inherit bits of their original edge)
+    dup = g.mode < 0
+    if dup.any():
+        # an ω duplicate follows the edge with the same (src, cls) that precedes it
+        orig = np.nonzero(~dup)[0]
+        key_o = g.src[orig].astype(np.int64) * 65536 + g.cls[orig]
+        o_sort = np.argsort(key_o)
+        kd = g.src[dup].astype(np.int64) * 65536 + g.cls[dup]
+        pos = o_sort[np.searchsorted(key_o[o_sort], kd)]
+        trig = trig.copy()
+        ex = ex.copy()
+        trig[dup] = trig[orig[pos]]
+        ex[dup] = ex[orig[pos]]
+    del valid
+    ok_e = g.dst >= 0
+    order = np.argsort(g.src, kind="stable")
+    starts = np.searchsorted(g.src[order], np.arange(n + 1))
+    # monitor value: 0 = nothing pending, r in 1..N = ticks left for the oldest obligation
+    M = N + 1
+    seen = np.full(n * M, -1, dtype=np.int64)  # parent product node
+    pedge = np.full(n * M, -1, dtype=np.int64)
+    seen[0] = 0
+    frontier = np.array([0], dtype=np.int64)
+    viol_edge = -1
+    viol_from = -1
+    while len(frontier) and viol_edge < 0:
+        s = frontier // M
+        r = frontier % M
+        cnt = starts[s + 1] - starts[s]
+        rep = np.repeat(np.arange(len(frontier)), cnt)
+        eidx = order[np.concatenate([np.arange(a, b) for a, b in zip(starts[s], starts[s + 1], strict=True)])
+                     if len(s) else np.zeros(0, dtype=np.int64)]
+        rr = r[rep]
+        e_ex = ex[eidx]
+        e_tr = trig[eidx]
+        bad = (~e_ex) & (((rr == 1)) | ((rr == 0) & e_tr & (N == 0)))
+        if bad.any():
+            k = int(np.argmax(bad))
+            viol_edge = int(eidx[k])
+            viol_from = int(frontier[rep[k]])
+            break
+        nr = np.where(e_ex, 0, np.where(rr > 0, rr - 1, np.where(e_tr, N, 0)))
+        keep = ok_e[eidx]
+        nxt = g.dst[eidx].astype(np.int64) * M + nr
+        nxt, src_p, ed = nxt[keep], frontier[rep][keep], eidx[keep]
+        u, fi = np.unique(nxt, return_index=True)
+        new = seen[u] < 0
+        seen[u[new]] = src_p[fi[new]]
+        pedge[u[new]] = ed[fi[new]]
+        frontier = u[new]
+    if viol_edge < 0:
+        if g.truncated or not ab.complete:
+            return Verdict(p, "unknown", detail="exploration truncated: no violation in the explored part",
+                           tags=_global_tags(g))
+        return Verdict(p, "proved", detail=f"exhaustive over the graph x monitor (within {N} ticks)",
+                       tags=_global_tags(g))
+    steps: list[tuple[int, int]] = [(int(g.src[viol_edge]), int(g.cls[viol_edge]))]
+    node = viol_from
+    while node != 0:
+        e = int(pedge[node])
+        steps.append((int(g.src[e]), int(g.cls[e])))
+        node = int(seen[node])
+    steps.reverse()
+    return _confirm(g, ab, p, steps, "refuted")

@@ -1,0 +1,96 @@
+"""Render a :class:`pss_check.check.Result`: text, JSON (versioned schema), SARIF 2.1.0, JUnit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+from xml.sax.saxutils import escape, quoteattr
+
+from .check import Result
+
+__all__ = ["JSON_SCHEMA", "SCHEMA_VERSION", "render"]
+
+SCHEMA_VERSION = "pss-check/1"
+JSON_SCHEMA: dict[str, Any] = json.loads((Path(__file__).parent / "schema.json").read_text())
+
+
+def _short(file: str) -> str:
+    return Path(file).name if "/" in file else file
+
+
+def text(r: Result, timings: bool = False) -> str:
+    out = []
+    for f in r.findings:
+        out.append(f"{_short(f.loc.file)}:{f.loc.line}:{f.loc.col}: {f.severity}[{f.code}]: {f.message}")
+        out += [f"    {d}" for d in f.details if d]
+    n_err = sum(f.severity == "error" for f in r.findings)
+    n_warn = sum(f.severity == "warning" for f in r.findings)
+    out.append(f"{_short(r.spec.file)}: {n_err} error(s), {n_warn} warning(s); exit {r.exit_code}")
+    if timings:
+        out += [f"  time {k}: {v:.3f} s" for k, v in r.timings.items()]
+        out.append(f"  time total: {sum(r.timings.values()):.3f} s")
+    return "\n".join(out) + "\n"
+
+
+def as_json(r: Result) -> dict[str, Any]:
+    return {
+        "schema": SCHEMA_VERSION,
+        "spec": {"file": r.spec.file, "name": r.spec.name, "version": r.spec.version, "sha256": r.spec.sha256},
+        "exit_code": r.exit_code,
+        "stats": r.stats,
+        "timings": r.timings,
+        "findings": [{"severity": f.severity, "code": f.code, "message": f.message, "file": f.loc.file,
+                      "line": f.loc.line, "col": f.loc.col, "details": f.details,
+                      "data": json.loads(json.dumps(f.data, default=str))} for f in r.findings],
+        "properties": [{"id": v.prop.id, "kind": v.prop.kind, "verdict": v.verdict, "expect": v.prop.expect,
+                        "line": v.prop.loc.line, "tags": v.tags, "replayed": v.replayed,
+                        "trace": [{"inputs": t.inputs, "state_before": t.before, "state_after": t.after,
+                                   "outputs": t.outputs} for t in v.trace]} for v in r.verdicts],
+    }
+
+
+def sarif(r: Result) -> dict[str, Any]:
+    level = {"error": "error", "warning": "warning", "note": "note"}
+    codes = sorted({f.code for f in r.findings})
+    return {
+        "$schema": "https://json.schemastore.org/sarif-2.1.0.json",
+        "version": "2.1.0",
+        "runs": [{
+            "tool": {"driver": {"name": "pss-check", "informationUri": "https://example.invalid/pss-toolkit",
+                                "rules": [{"id": c, "shortDescription": {"text": c}} for c in codes]}},
+            "results": [{
+                "ruleId": f.code,
+                "level": level[f.severity],
+                "message": {"text": f.message + ("\n" + "\n".join(f.details) if f.details else "")},
+                "locations": [{"physicalLocation": {
+                    "artifactLocation": {"uri": f.loc.file},
+                    "region": {"startLine": max(f.loc.line, 1), "startColumn": max(f.loc.col, 1)}}}],
+            } for f in r.findings],
+        }],
+    }
+
+
+def junit(r: Result) -> str:
+    cases = []
+    n_fail = 0
+    for v in r.verdicts:
+        body = ""
+        if v.is_error:
+            n_fail += 1
+            body = f"<failure message={quoteattr(v.verdict)}>{escape(v.detail)}</failure>"
+        elif v.verdict == "unknown":
+            body = f"<skipped message={quoteattr('unknown: ' + v.detail)}/>"
+        cases.append(f'  <testcase classname={quoteattr(r.spec.name)} name={quoteattr(v.prop.id)}>{body}</testcase>')
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<testsuite name="pss-check" tests="{len(r.verdicts)}" '
+            f'failures="{n_fail}">\n' + "\n".join(cases) + "\n</testsuite>\n")
+
+
+def render(r: Result, fmt: str, timings: bool = False) -> str:
+    if fmt == "text":
+        return text(r, timings)
+    if fmt == "json":
+        return json.dumps(as_json(r), indent=2, default=str) + "\n"
+    if fmt == "sarif":
+        return json.dumps(sarif(r), indent=2) + "\n"
+    return junit(r)
