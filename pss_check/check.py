@@ -143,14 +143,14 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
                                 [f"feature: {f}" for f in ab.feature_text]))
         seen_modes = set(np.unique(g.mode[g.mode >= 0]).tolist())
         for i, st in enumerate(spec.states):
-            if spec.modes.index(st.name) not in seen_modes:
+            if spec.modes.index(st.name) not in seen_modes and not g.truncated:
                 findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
                                         f"({st.title}) is never entered", st.loc,
                                         data={"state": st.name, "exact": not g.truncated}))
             del i
     timings["reach"] = time.perf_counter() - t
     t = time.perf_counter()
-    if "dead" in only:
+    if "dead" in only and not g.truncated:
         _dead(g, ab, findings)
     timings["dead"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -158,7 +158,7 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
         _overlaps(g, ab, findings)
     timings["overlap"] = time.perf_counter() - t
     t = time.perf_counter()
-    if "counters" in only:
+    if "counters" in only and not g.truncated:
         _counters(g, ab, findings)
     timings["counters"] = time.perf_counter() - t
     t = time.perf_counter()

@@ -223,3 +223,37 @@ rules:
 failsafe:
   description: Invalid input (NaN, infinite, outside its physical range) — full brake, no throttle, straight wheels
   set: {throttle: 0, brake: P_failsafe, steer: 0, reverse: false}
+
+# The paper's prose safety intentions, as properties checked by pss-check (issue 4).
+# `expect:` records the verdict found on the released semantics (see docs/check.md).
+properties:
+  - id: speed_limit
+    kind: invariant
+    description: Speed limit enforced while moving — at or above v_limit the output throttle is 0
+    expr: speed >= v_limit implies throttle == 0
+    expect: refuted
+  - id: edge_forces_reverse
+    kind: invariant
+    description: The boundary guard forces reverse with the edge brake
+    expr: mode == z5 implies (reverse and brake == P_edge and throttle == 0)
+  - id: stop_output
+    kind: invariant
+    description: The terminal stop brakes with P_stop and no throttle
+    expr: mode == z4 implies (throttle == 0 and brake == P_stop)
+  - id: boost_bounded
+    kind: invariant
+    description: Boost bounded by T_boost (released - 11 ticks)
+    expr: boot_step <= T_boost + 1 tick
+  - id: recovery_bounded
+    kind: invariant
+    description: Recovery bounded by T_recover (released - 26 ticks)
+    expr: forced_reverse_step <= T_recover + 1 tick
+  - id: stop_hold_bounded
+    kind: invariant
+    description: Terminal stop held for at most T_stop + 1 ticks
+    expr: wait_step <= T_stop + 1 tick
+  - id: boost_and_brake
+    kind: reachable
+    description: The boost release tick sends throttle alpha_boost together with the policy's brake
+    expr: mode == z3 and throttle == alpha_boost and brake > eps_f
+    expect: reachable
