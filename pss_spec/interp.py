@@ -79,7 +79,7 @@ def check_inputs(spec: Spec, inputs: Mapping[str, Any]) -> dict[str, Any] | None
             except (TypeError, ValueError):
                 pass
             return None
-        if isinstance(v, bool) or type(v).__name__ == "bool_":  # a flag is not a number
+        if isinstance(v, bool) or type(v).__name__ in ("bool_", "bool"):  # a flag is not a number
             return None
         try:
             v = float(v)
