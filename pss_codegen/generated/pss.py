@@ -162,25 +162,21 @@ def _input_name_error(inputs: Mapping[str, Any]) -> InputNameError:
     return InputNameError(f"{'; '.join(parts)}; expected exactly: {', '.join(INPUTS)}")
 
 
-def _number(v: Any) -> float | int | None:
-    """A numeric input value as the interpreter coerces it, or None."""
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            return None
-    if not isfinite(v):
+def _number(v: Any) -> float | None:
+    """A numeric input value as a finite float, or None (strings and flags are not numbers)."""
+    if isinstance(v, (str, bytes, bool)) or type(v).__name__ in ("bool_", "bool"):
         return None
-    return v  # type: ignore[no-any-return]
+    try:
+        r = float(v)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return r if isfinite(r) else None
 
 
 def _real(v: Any, lo: float, hi: float) -> float | None:
     """A real input: finite and within [lo, hi], else None."""
     r = _number(v)
-    if r is None:
-        return None
-    r = float(r)
-    return r if lo <= r <= hi else None
+    return r if r is not None and lo <= r <= hi else None
 
 
 def _int(v: Any, lo: float, hi: float) -> int | None:
@@ -188,16 +184,19 @@ def _int(v: Any, lo: float, hi: float) -> int | None:
     r = _number(v)
     if r is None or r != int(r):
         return None
-    r = int(r)
-    return r if lo <= r <= hi else None
+    i = int(r)
+    return i if lo <= i <= hi else None
 
 
 def _bool(v: Any) -> bool | None:
-    """A bool input: a bool, or a number equal to 0 or 1, else None."""
-    if isinstance(v, bool):
-        return v
-    if isinstance(v, (int, float)) and (v == 0 or v == 1):
-        return bool(v)
+    """A bool input: anything equal to 0 or 1 except a string, else None."""
+    if isinstance(v, (str, bytes)):
+        return None
+    try:
+        if v == 0 or v == 1:
+            return bool(v)
+    except (TypeError, ValueError):
+        pass
     return None
 
 

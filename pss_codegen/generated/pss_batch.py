@@ -159,6 +159,8 @@ def _lanes(a: Any, n: int) -> np.ndarray:
 def _real(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """A real input as float64 lanes, and where it is finite and within [lo, hi]."""
     v = _lanes(a, n)
+    if v.dtype.kind not in "iuf":  # flags and strings are not numbers
+        return np.zeros(n), np.zeros(n, dtype=np.bool_)
     if v.dtype != np.float64:
         v = v.astype(np.float64)
     ok = v >= lo
@@ -169,15 +171,13 @@ def _real(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]
 def _int(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """An int input as int64 lanes, and where it is integral and within [lo, hi]."""
     v = _lanes(a, n)
-    if v.dtype.kind in "iub":
-        v = v.astype(np.int64)
-        ok = v >= lo
-        ok &= v <= hi
-        return v, ok
-    f = v.astype(np.float64)
+    if v.dtype.kind not in "iuf":  # flags and strings are not numbers
+        return np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.bool_)
+    f = v.astype(np.float64)  # as the interpreter: float(v), then int
     ok = f >= lo
     ok &= f <= hi
-    ok &= f == np.trunc(f)
+    if v.dtype.kind == "f":
+        ok &= f == np.trunc(f)
     return np.where(ok, f, 0.0).astype(np.int64), ok
 
 
@@ -186,6 +186,8 @@ def _bool(a: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     v = _lanes(a, n)
     if v.dtype.kind == "b":
         return v, np.ones(n, dtype=np.bool_)
+    if v.dtype.kind not in "iuf":
+        return np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
     one = v == 1
     return one, one | (v == 0)
 

@@ -140,3 +140,20 @@ def test_error_message_matches_the_interpreter() -> None:
     with pytest.raises(pss_spec.InputNameError) as b:
         pss_spec.Interpreter(SPEC).step(tick)
     assert str(a.value) == str(b.value)
+
+
+@pytest.mark.parametrize(("name", "value"), [
+    ("x", np.float64(0.5)), ("gear", np.int64(1)), ("gear", 1.0), ("gear", np.float32(2.0)),
+    ("reverse", np.bool_(True)), ("reverse", 1), ("reverse", 0.0), ("reverse", np.int64(0)),
+    ("x", True), ("gear", np.bool_(True)), ("throttle", np.bool_(False)), ("x", b"1"), ("reverse", "1"),
+])
+def test_value_types_are_coerced_as_the_interpreter_does(name: str, value: object) -> None:
+    it, sh, b = warmed()
+    tick = dict(NOMINAL, **{name: value})
+    want = it.step(tick)
+    assert same_dict(sh.step(tick), want)
+    if not isinstance(value, (str, bytes)):
+        out = b.step({k: np.array([v]) for k, v in tick.items()})
+        got = {k: out[k][0].item() for k in out}
+        got["mode"] = MOD.BatchShield.MODES[got["mode"]]
+        assert same_dict(got, want)
