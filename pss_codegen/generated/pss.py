@@ -2,7 +2,7 @@
 
 generated: edit the spec, not this file
 source:    pss_spec/specs/pss.yaml
-sha256:    7cd67573ffec484280eefd882528be82c490602b9ca9878a7b67e16376b52391
+sha256:    0a3d5fed91a530cf277a3d6d4fce27c81a7c58be2b3b21a7a61159c9a5b5c31f
 generator: pss_codegen 0.1.0
 
 Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
@@ -43,7 +43,7 @@ __all__ = [
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
 SPEC_FILE = "pss_spec/specs/pss.yaml"
-SPEC_SHA256 = "7cd67573ffec484280eefd882528be82c490602b9ca9878a7b67e16376b52391"
+SPEC_SHA256 = "0a3d5fed91a530cf277a3d6d4fce27c81a7c58be2b3b21a7a61159c9a5b5c31f"
 GENERATOR = "pss_codegen 0.1.0"
 TICK_S = 0.1
 
