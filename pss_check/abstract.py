@@ -581,6 +581,14 @@ def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.ti
                                         for z, v in zip(fz, vals, strict=True)]
                 r, model2 = solver.model_for(cons, tr.symbols, timeout_ms)
                 rep2 = _fix_types(spec, {n: model2.get(n, _default(spec, n)) for n in cnames})
+                if not (r == solver.SAT and _matches(sym, feats, want, rep2, spec)):
+                    # tighten only the features the float evaluation got wrong
+                    bad = _mismatched(sym, feats, want, rep, spec)
+                    cons = list(tr.side) + [
+                        solver.strict_margin(z if v else solver.neg(z), 1e-6) if i in bad
+                        else (z if v else solver.neg(z)) for i, z, v in zip(fis, fz, vals, strict=True)]
+                    r, model2 = solver.model_for(cons, tr.symbols, timeout_ms)
+                    rep2 = _fix_types(spec, {n: model2.get(n, _default(spec, n)) for n in cnames})
                 if r == solver.SAT and _matches(sym, feats, want, rep2, spec):
                     rep = rep2
                 else:
@@ -626,6 +634,14 @@ def _matches(sym: SymTick, feats: list[int], want: dict[int, bool], rep: dict[st
     idx = list(want)
     got = eval_terms(sym, [feats[i] for i in idx], full)[0]
     return all(bool(g) == want[i] for g, i in zip(got, idx, strict=True))
+
+
+def _mismatched(sym: SymTick, feats: list[int], want: dict[int, bool], rep: dict[str, Any],
+                spec: Spec) -> set[int]:
+    full = {i.name: np.array([rep.get(i.name, _default(spec, i.name))]) for i in spec.inputs}
+    idx = list(want)
+    got = eval_terms(sym, [feats[i] for i in idx], full)[0]
+    return {i for g, i in zip(got, idx, strict=True) if bool(g) != want[i]}
 
 
 def statements(spec: Spec) -> list[tuple[Stmt, str]]:
