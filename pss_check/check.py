@@ -87,11 +87,10 @@ def trace_table(spec: Spec, trace: list[Tick]) -> list[str]:
     return rows
 
 
-def _witness(g: Graph, ab: Abstraction, edge: int) -> tuple[list[Tick], dict[str, Any], dict[str, Any]]:
-    src = int(g.src[edge])
-    steps = [*g.path(src), (src, int(g.cls[edge]))]
+def _witness(g: Graph, ab: Abstraction, node: int, cls: int) -> tuple[list[Tick], dict[str, Any], dict[str, Any]]:
+    steps = [*g.path(node), (node, cls)]
     trace = replay(g.spec, [dict(ab.classes[c].inputs) for _n, c in steps])
-    return trace, g.state(src), ab.classes[int(g.cls[edge])].inputs
+    return trace, g.state(node), ab.classes[cls].inputs
 
 
 def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_000_000,
@@ -129,7 +128,7 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
         findings.append(Finding("warning", "unknown", "saturation changed a branch decision for "
                                 + ", ".join(g.omega_unsound), _spec_loc(spec)))
     stats: dict[str, Any] = {"classes": len(ab.classes), "features": len(ab.features), "states": g.n_states,
-                             "transitions": int((g.mode >= 0).sum()) + int((g.mode < 0).sum()),
+                             "transitions": g.n_edges, "sigmas": g.n_sigmas, "caps": dict(g.caps),
                              "depth": int(g.depth.max()), "saturated": {v: g.caps[v] for v, om in
                                                                      g.omega_nodes.items() if len(om)},
                              "truncated": g.truncated}
@@ -141,7 +140,7 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
                                 + (" [over-approximate: saturated " + ", ".join(stats["saturated"]) + "]"
                                    if stats["saturated"] else ""), loc0,
                                 [f"feature: {f}" for f in ab.feature_text]))
-        seen_modes = set(np.unique(g.mode[g.mode >= 0]).tolist())
+        seen_modes = set(np.nonzero(g.modes_seen)[0].tolist())
         for i, st in enumerate(spec.states):
             if spec.modes.index(st.name) not in seen_modes and not g.truncated:
                 findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
@@ -193,18 +192,17 @@ def _stmt_loc(s: Any) -> Loc:
 def _dead(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
     spec = g.spec
     for sid, (s, label) in enumerate(g.stmts):
-        if g.stmt_ran[sid] < 0:
+        if g.stmt_node[sid] < 0:
             what = (f"apply {s.output}" if isinstance(s, Apply) else
                     f"update {s.target}" if isinstance(s, Assign) else "if")
             findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute",
                                     _stmt_loc(s), data={"rule": label}))
-        if isinstance(s, Apply) and g.stmt_ran[sid] >= 0:
+        if isinstance(s, Apply) and g.stmt_node[sid] >= 0:
             o = spec.output_by_name[s.output]
-            wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer_edge]
+            wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer]
             if o.assigns and not wins:
-                e = int(g.stmt_ran[sid])
-                from .explore import edge_step
-                res = edge_step(g, ab, e)
+                from .explore import tick_step
+                res = tick_step(g, ab, int(g.stmt_node[sid]), int(g.stmt_cls[sid]))
                 winners = sorted({g.stmts[int(res.last_writer[a.target][0])][1] for a in o.assigns
                                   if res.last_writer[a.target][0] >= 0})
                 findings.append(Finding("warning", "dead-override",
@@ -213,16 +211,16 @@ def _dead(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
                                         _stmt_loc(s), data={"output": s.output}))
         if isinstance(s, If):
             for bi, (_c, br) in enumerate(s.branches):
-                if br and g.stmt_ran[g.stmts.index((br[0], f"{label}/branch{bi}"))] < 0:
+                if br and g.stmt_node[g.stmts.index((br[0], f"{label}/branch{bi}"))] < 0:
                     pass  # reported through the branch's first statement
 
 
 def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
     spec = g.spec
-    for (a, b, ch), e in sorted(g.overlaps.items()):
+    for (a, b, ch), (node, cls) in sorted(g.overlaps.items()):
         sa, la = g.stmts[a]
         sb, lb = g.stmts[b]
-        trace, st, inp = _witness(g, ab, e)
+        trace, st, inp = _witness(g, ab, node, cls)
         last = trace[-1]
         assert isinstance(sa, Apply) and isinstance(sb, Apply)
         msg = (f"{la} ({sa.output}) and {lb} ({sb.output}) both hold in one tick and write different "

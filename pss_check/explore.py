@@ -1,17 +1,24 @@
-"""Exact breadth-first exploration of the discrete state under the input classes, vectorised.
+"""Exact breadth-first exploration of the discrete state, vectorised, with per-state class reduction.
 
-Whole frontiers are stepped at once: a frontier of F states times the K input classes is one
-call of :func:`pss_check.vec.step` on F*K rows. States are packed into int64 keys (mixed
-radix); the visited set is a few sorted arrays merged LSM-style.
+Each BFS level is processed as whole arrays. The state predicates of the symbolic tick are
+evaluated on the frontier; states are grouped by their valuation (*sigma*, with the value
+variables' values); per new sigma :class:`pss_check.sigma.SigmaEngine` evaluates the tick's term
+DAG on all input classes at once and groups the classes by their effect on the state (selected
+guarded value of every variable, and the mode). Each state is stepped only with one
+representative per group; successors are computed from the selected guarded values. Properties,
+coverage, last writers and overlaps are decided per sigma, so they do not multiply the state
+graph. States are packed into int64 keys (mixed radix); the visited set is a few sorted arrays
+merged LSM-style.
 
-**Counter saturation.** A counter compared and assigned only against constants behaves the
-same for every value at or above ``cap = max(those constants, init) + 2 + (number of its
-assignments)``. Its abstract domain is 0..cap, where ``cap`` stands for "cap or more" (ω).
-Stepping from ω uses the value ``cap`` and checks (by a second step from ``cap + 1``) that every
-branch decision is the same; a successor ``cap - j`` reached by counting down from ω may
-concretely be anything from ``cap - j`` up, so every value ``cap - j .. cap`` is a successor.
-The exploration is then a sound over-approximation, exact on every state without ω; verdicts
-that depend on an ω state are tagged with the counter (``saturated``).
+**Counter saturation (adaptive).** A counter compared and assigned only against constants gets
+a detection bound ``cap`` (:func:`saturation_caps`: the largest constant any counter is compared
+with, + 2 + its number of assignments). Below ``cap`` it is explored exactly; the value ``cap``
+stands for "cap or more" (ω). Predicates at ω are checked against cap+1..cap+3 (else
+``omega_unsound``); a count-down from ω yields every value up to cap (sound over-approximation).
+After an exploration, a counter that reached ω without a cycle of ticks that increments it at ω
+(bounded, just larger than the bound) is re-explored with a doubled cap, so only counters that
+really grow without bound stay saturated (``Graph.cycles``: the incrementing cycle found). The
+caps actually used are ``Graph.caps``; verdicts through ω states are tagged ``saturated``.
 """
 
 from __future__ import annotations
@@ -22,13 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from pss_spec.expr import BOOL, Compare, Const, Name, walk
+from pss_spec.expr import BOOL, BinOp, Compare, Const, Name, walk
 from pss_spec.model import Assign, If, Spec, Stmt
 
 from .abstract import Abstraction
+from .sigma import SigmaEngine, apply_values, writer_witness
 from .vec import StepResult, VecEval, number_statements, step
 
-__all__ = ["Graph", "explore"]
+__all__ = ["Graph", "explore", "monotone_counters", "saturation_caps"]
 
 
 @dataclass
@@ -36,26 +44,41 @@ class Graph:
     spec: Spec
     var_names: list[str]
     domains: dict[str, list[Any]]  # value vars: the values; counters: 0..cap; flags: F/T
-    caps: dict[str, int]           # saturated counters
+    caps: dict[str, int]           # saturation caps actually used (ω = cap)
     keys: np.ndarray               # node id -> key
     codes: np.ndarray              # node id x var -> code
     depth: np.ndarray
     parent: np.ndarray             # node id -> parent node id (-1 for the initial state)
-    parent_cls: np.ndarray
-    src: np.ndarray                # edges (valid input classes only)
-    cls: np.ndarray
+    parent_cls: np.ndarray         # node id -> class taken from the parent
+    src: np.ndarray                # edges: one per (state, class group)
+    cls: np.ndarray                # edge -> representative class
     dst: np.ndarray
     mode: np.ndarray               # edge -> mode index
-    props: dict[str, np.ndarray]   # property id -> per-edge truth (response: "id/trigger")
-    stmt_ran: np.ndarray           # statement id -> first edge that ran it (-1: never)
-    last_writer_edge: dict[tuple[str, int], int]  # (channel, stmt) -> first edge it was last writer
-    overlaps: dict[tuple[int, int, str], int]  # (stmt a, stmt b, channel) -> first edge
     stmts: list[tuple[Stmt, str]]
+    sig: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))      # node -> sigma id
+    sig_rep: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # sigma -> shallowest node
+    grp: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))      # edge -> group id
+    g_start: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # sigma -> first group
+    g_count: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    g_cls: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))    # group -> class
+    g_mode: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    #: "<id>/false", "<id>/true" -> sigma -> first class where the expression is false/true (-1 none)
+    prop_first: dict[str, np.ndarray] = field(default_factory=dict)
+    #: response id -> group x (2*trigger + expr) -> a class of the group with that combination (-1)
+    combo_cls: dict[str, np.ndarray] = field(default_factory=dict)
+    stmt_node: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))  # stmt -> witness node
+    stmt_cls: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    last_writer: dict[tuple[str, int], tuple[int, int]] = field(default_factory=dict)  # -> (node, class)
+    overlaps: dict[tuple[int, int, str], tuple[int, int]] = field(default_factory=dict)  # -> (node, class)
+    modes_seen: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     omega_nodes: dict[str, np.ndarray] = field(default_factory=dict)
     inc_at_omega: dict[str, np.ndarray] = field(default_factory=dict)  # edges that count up from ω
     omega_unsound: list[str] = field(default_factory=list)
     seconds: float = 0.0
     truncated: bool = False
+    n_sigmas: int = 0
+    sigma_seconds: float = 0.0
+    cycles: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
 
     @property
     def n_states(self) -> int:
@@ -82,10 +105,14 @@ class Graph:
 
 
 def saturation_caps(spec: Spec, extra: list[Any]) -> dict[str, int]:
-    """Caps for the counters that are compared and assigned only with constants."""
+    """Initial saturation bounds for the counters compared and assigned only with constants:
+    the largest constant compared with any such counter + 2 + the counter's number of
+    assignments (see the module doc; :func:`explore` doubles a bound that is too small)."""
     params = {p.name: p.value for p in spec.parameters}
     ev = VecEval(spec)
     caps: dict[str, int] = {}
+    gmax = 0
+    mono = monotone_counters(spec)
     exprs = [g.expr for g in spec.guards] + list(extra)
     assigns: list[Assign] = []
 
@@ -139,26 +166,117 @@ def saturation_caps(spec: Spec, extra: list[Any]) -> dict[str, int]:
                             consts.append(float(x.value))
                     del m
         if ok:
-            caps[v.name] = int(max(abs(c) for c in consts)) + 2 + n_assign
-    return caps
+            own = int(max(abs(c) for c in consts))
+            caps[v.name] = own + 2 + n_assign if v.name in mono else n_assign
+            if v.name not in mono:
+                gmax = max(gmax, own)
+    # monotone counters (only reset to constants or incremented): the old bound is exact (all
+    # values >= cap are bisimilar). Others: a detection bound beyond the largest constant any
+    # counter is compared with (adaptive doubling in :func:`explore` handles the rest)
+    return {v: (n if v in mono else gmax + 2 + n) for v, n in caps.items()}
+
+
+def monotone_counters(spec: Spec) -> set[str]:
+    """Counters whose every assignment is a constant or ``c + k`` with a constant k > 0: for them
+    saturation is exact (a bisimulation quotient), since nothing counts them down."""
+    ev = VecEval(spec)
+    bad: set[str] = set()
+    assigns: list[Assign] = []
+
+    def collect(body: tuple[Stmt, ...]) -> None:
+        for s in body:
+            if isinstance(s, Assign):
+                assigns.append(s)
+            elif isinstance(s, If):
+                for _c, br in s.branches:
+                    collect(br)
+                collect(s.orelse)
+
+    for r in spec.rules:
+        collect(r.body)
+    for a in assigns:
+        names = [n for n in walk(a.expr) if isinstance(n, Name)]
+        if not names or all(n.kind == "param" for n in names):
+            continue
+        e = a.expr
+        ok = (isinstance(e, BinOp) and e.op == "+" and isinstance(e.lhs, Name) and e.lhs.name == a.target
+              and e.lhs.kind == "var" and all((isinstance(n, Name) and n.kind == "param") or not isinstance(n, Name)
+                                              for n in walk(e.rhs)))
+        if ok:
+            assert isinstance(e, BinOp)
+            try:
+                ok = float(ev.visit(e.rhs)) > 0
+            except Exception:  # pragma: no cover
+                ok = False
+        if not ok:
+            bad.add(a.target)
+    return {v.name for v in spec.variables if v.kind == "counter" and v.name not in bad}
+
+
+def _pure_inc_cycle(src: np.ndarray, dst: np.ndarray) -> list[tuple[int, int]]:
+    """A cycle among the given edges (networkx), or []."""
+    import networkx as nx
+    dg: nx.DiGraph = nx.DiGraph()
+    dg.add_edges_from(zip(src.tolist(), dst.tolist(), strict=True))
+    try:
+        return [(int(a), int(b)) for a, b, *_r in nx.find_cycle(dg)]
+    except nx.NetworkXNoCycle:
+        return []
 
 
 def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_000_000,
-            sat: bool = True, chunk_rows: int = 1_000_000, verbose: bool = False) -> Graph:
-    """Explore every state reachable from reset under the classes of ``ab``.
+            sat: bool = True, chunk_rows: int = 1_000_000, verbose: bool = False,
+            caps: dict[str, int] | None = None, adaptive: bool = True, max_cap: int = 1024) -> Graph:
+    """Explore every state reachable from reset under the classes of ``ab`` (see the module doc).
 
-    ``props``: (id, expr) pairs evaluated on every edge (over-tick property expressions)."""
+    ``props``: (id, expr) pairs decided per sigma (``id/trigger`` + ``id``: a response's
+    trigger and expr). ``caps``: initial saturation bounds (default :func:`saturation_caps`).
+    Adaptive: a counter that reaches its cap without a cycle of ticks that keeps incrementing it
+    there is re-explored with a doubled cap (up to ``max_cap``); only counters that really grow
+    without bound stay saturated."""
+    spec = ab.spec
+    if caps is None:
+        caps = saturation_caps(spec, [e for _i, e in props]) if sat else {}
+    caps = dict(caps)
+    t0 = time.perf_counter()
+    while True:
+        g = _explore(ab, props, max_states, caps, chunk_rows, verbose)
+        grow = []
+        if adaptive and not g.truncated:
+            mono = monotone_counters(spec)
+            for v, om in g.omega_nodes.items():
+                if not len(om):
+                    continue
+                inc = g.inc_at_omega[v]
+                cyc = _pure_inc_cycle(g.src[inc], g.dst[inc]) if len(inc) else []
+                g.cycles[v] = cyc
+                if not cyc and v not in mono and caps[v] * 2 <= max_cap:
+                    grow.append(v)
+        if not grow:
+            break
+        for v in grow:
+            caps[v] *= 2
+        if verbose:
+            print(f"re-exploring with caps {caps}", flush=True)
+    g.seconds = time.perf_counter() - t0
+    return g
+
+
+def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, caps: dict[str, int],
+             chunk_rows: int, verbose: bool) -> Graph:
     t0 = time.perf_counter()
     spec = ab.spec
     stmts = number_statements(spec)
     var_names = [v.name for v in spec.variables]
-    caps = saturation_caps(spec, [e for _i, e in props]) if sat else {}
+    resp_ids = {pid[: -len("/trigger")] for pid, _e in props if pid.endswith("/trigger")}
+    eng = SigmaEngine(ab, props, resp_ids)
+    K = eng.K
     domains: dict[str, list[Any]] = {}
     for var0 in spec.variables:
         if var0.type == BOOL:
             domains[var0.name] = [False, True]
         elif var0.kind == "counter":
-            domains[var0.name] = list(range(caps.get(var0.name, 100_000) + 1))
+            domains[var0.name] = list(range(caps.get(var0.name, 65_535) + 1))
         else:
             domains[var0.name] = ab.sym.value_domain(var0.name, var0.init)
     radix = np.array([len(domains[v]) for v in var_names], dtype=np.int64)
@@ -169,8 +287,8 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_0
         raise OverflowError("discrete state too large to pack into 64 bits")
     val_tables = {v: np.array(domains[v], dtype=float) for v in var_names
                   if spec.variable_by_name[v].kind == "value"}
-    inputs = ab.input_arrays()
-    K = len(ab.classes)
+    value_cols = [j for j, v in enumerate(var_names) if v in val_tables]
+    cap_cols = {v: var_names.index(v) for v in caps}
 
     def to_state(codes: np.ndarray) -> dict[str, np.ndarray]:
         st: dict[str, np.ndarray] = {}
@@ -180,13 +298,13 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_0
             if var.type == BOOL:
                 st[v] = c.astype(bool)
             elif var.kind == "counter":
-                st[v] = c.astype(np.int64)
+                st[v] = c
             else:
                 st[v] = val_tables[v][c]
         return st
 
-    def to_codes(st: dict[str, np.ndarray]) -> np.ndarray:
-        out = np.empty((len(next(iter(st.values()))), len(var_names)), dtype=np.int64)
+    def to_codes(st: dict[str, np.ndarray], n: int) -> np.ndarray:
+        out = np.empty((n, len(var_names)), dtype=np.int64)
         for j, v in enumerate(var_names):
             var = spec.variable_by_name[v]
             x = st[v]
@@ -195,38 +313,152 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_0
             elif var.kind == "counter":
                 if v in caps:
                     x = np.minimum(x, caps[v])
-                if (x < 0).any() or (x >= radix[j]).any():
+                if len(x) and (x.min() < 0 or x.max() >= radix[j]):
                     raise OverflowError(f"counter {v} left 0..{radix[j] - 1}")
                 out[:, j] = x
             else:
                 tbl = val_tables[v]
-                idx = np.searchsorted(tbl, x) if False else np.argmin(np.abs(x[:, None] - tbl[None, :]), axis=1)
+                idx = np.argmin(np.abs(x[:, None] - tbl[None, :]), axis=1)
                 if not np.all(tbl[idx] == x):
                     raise OverflowError(f"value variable {v} took a value outside {domains[v]}")
                 out[:, j] = idx
         return out
 
-    init_codes = to_codes({v.name: np.array([v.init]) for v in spec.variables})
+    # ---- per-sigma tables ---------------------------------------------------------
+    sig_index: dict[bytes, int] = {}
+    sig_rep: list[int] = []
+    g_start: list[int] = []
+    g_count: list[int] = []
+    g_cls_l: list[np.ndarray] = []
+    g_codes_l: list[np.ndarray] = []
+    g_mode_l: list[np.ndarray] = []
+    n_groups = 0
+    g_codes_arr = np.zeros((0, len(var_names)), dtype=np.int64)
+    plain = [pid for pid, _t in eng.props if pid not in resp_ids and not pid.endswith("/trigger")]
+    prop_first: dict[str, list[np.ndarray]] = {pid + suf: [] for pid in plain for suf in ("/false", "/true")}
+    combo_l: dict[str, list[np.ndarray]] = {r: [] for r in resp_ids}
+    prop_term = dict(eng.props)
+    stmt_node = np.full(len(stmts), -1, dtype=np.int64)
+    stmt_cls = np.full(len(stmts), -1, dtype=np.int64)
+    last_writer: dict[tuple[str, int], tuple[int, int]] = {}
+    overlaps: dict[tuple[int, int, str], tuple[int, int]] = {}
+    pairs: list[tuple[int, int, str]] = []
+    for ia, a in enumerate(eng.apply_ids):
+        for b in eng.apply_ids[ia + 1:]:
+            for (a2, ch) in eng.apply_expr:
+                if a2 == a and (b, ch) in eng.apply_expr:
+                    pairs.append((a, b, ch))
+    modes_seen = np.zeros(len(spec.modes), dtype=bool)
+    omega_unsound: list[str] = []
+    sig_chunk = max(1, 150_000 // max(K, 1))
+    t_sigma = 0.0
+
+    def add_sigmas(bits: np.ndarray, rep_nodes: np.ndarray, rep_env: dict[str, np.ndarray]) -> None:
+        nonlocal n_groups, g_codes_arr, t_sigma
+        ts = time.perf_counter()
+        for c0 in range(0, len(bits), sig_chunk):
+            b = bits[c0:c0 + sig_chunk]
+            ns = len(b)
+            reps = rep_nodes[c0:c0 + sig_chunk]
+            memo = eng.evaluate(b)
+            lc = eng.leaf_codes(memo, ns)
+            mode = eng.mode_of(memo, ns)
+            gk = np.zeros((ns, K), dtype=np.int64)
+            m = 1
+            for j, rad in enumerate(eng.radix):
+                gk += lc[:, :, j] * m
+                m *= rad
+            gk += mode * m
+            if m * len(spec.modes) >= 2**62:  # pragma: no cover
+                raise OverflowError("too many guarded values to key the class groups")
+            combos = {r: (2 * memo[prop_term[r + "/trigger"]].astype(np.int64)
+                          + memo[prop_term[r]].astype(np.int64)) for r in resp_ids}
+            for i in range(ns):
+                _u, first, inv = np.unique(gk[i], return_index=True, return_inverse=True)
+                G = len(first)
+                g_start.append(n_groups)
+                g_count.append(G)
+                g_cls_l.append(first.astype(np.int64))
+                g_codes_l.append(lc[i, first, :])
+                g_mode_l.append(mode[i, first])
+                for r in resp_ids:
+                    cc = np.full((G, 4), -1, dtype=np.int64)
+                    cb = combos[r][i]
+                    for k in range(4):
+                        idx = np.nonzero(cb == k)[0]
+                        cc[inv[idx[::-1]], k] = idx[::-1]
+                    combo_l[r].append(cc)
+                n_groups += G
+            modes_seen[np.unique(mode)] = True
+            for pid in plain:
+                t = memo[prop_term[pid]]
+                for suf, hit in (("/false", ~t), ("/true", t)):
+                    anyh = hit.any(axis=1)
+                    prop_first[pid + suf].append(np.where(anyh, np.argmax(hit, axis=1), -1))
+            for sid in np.nonzero(stmt_node < 0)[0]:
+                pc = memo[eng.pcs[sid]]
+                anyp = pc.any(axis=1)
+                if anyp.any():
+                    i = int(np.argmax(anyp))
+                    stmt_node[sid] = reps[i]
+                    stmt_cls[sid] = int(np.argmax(pc[i]))
+            for key, lw in writer_witness(eng, memo).items():
+                if key in last_writer:
+                    continue
+                anyl = lw.any(axis=1)
+                if anyl.any():
+                    i = int(np.argmax(anyl))
+                    last_writer[key] = (int(reps[i]), int(np.argmax(lw[i])))
+            for a, b2, ch in pairs:
+                if (a, b2, ch) in overlaps:
+                    continue
+                both = memo[eng.pcs[a]] & memo[eng.pcs[b2]]
+                if not both.any():
+                    continue
+                si, ci = np.nonzero(both)
+                diff = apply_values(eng, a, b2, ch, {k: v[c0:c0 + sig_chunk] for k, v in rep_env.items()},
+                                    si, ci)
+                if diff.any():
+                    k2 = int(np.argmax(diff))
+                    overlaps[(a, b2, ch)] = (int(reps[si[k2]]), int(ci[k2]))
+        g_codes_arr = np.concatenate(g_codes_l)
+        t_sigma += time.perf_counter() - ts
+
+    def sigma_of(codes: np.ndarray, env: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """(bits, key bytes matrix) of states."""
+        n = len(codes)
+        bits = eng.sigma_bits(env, n)
+        for v, j in cap_cols.items():
+            at = codes[:, j] == caps[v]
+            if at.any():
+                sub = {k: a[at] for k, a in env.items()}
+                for off in (1, 2, 3):
+                    sub2 = dict(sub)
+                    sub2[v] = sub[v] + off
+                    if not np.array_equal(eng.sigma_bits(sub2, int(at.sum())), bits[at]):
+                        omega_unsound.append(v)
+                        break
+        packed = np.packbits(bits, axis=1)
+        if value_cols:
+            packed = np.concatenate([packed, codes[:, value_cols].astype(np.uint8)], axis=1)
+        return bits, packed
+
+    # ---- BFS --------------------------------------------------------------------------
+    init_codes = to_codes({v.name: np.array([v.init]) for v in spec.variables}, 1)
     codes_list = [init_codes]
     keys_list = [init_codes @ mult]
     depth_list = [np.zeros(1, dtype=np.int32)]
     parent_list = [np.full(1, -1, dtype=np.int64)]
-    pcls_list = [np.full(1, -1, dtype=np.int32)]
+    pgrp_list = [np.full(1, -1, dtype=np.int64)]
+    sig_list: list[np.ndarray] = []
     runs: list[tuple[np.ndarray, np.ndarray]] = [(keys_list[0].copy(), np.zeros(1, dtype=np.int64))]
     n_nodes = 1
     e_src: list[np.ndarray] = []
-    e_cls: list[np.ndarray] = []
+    e_grp: list[np.ndarray] = []
     e_dkey: list[np.ndarray] = []
-    e_mode: list[np.ndarray] = []
-    e_props: dict[str, list[np.ndarray]] = {pid: [] for pid, _e in props}
-    stmt_ran = np.full(len(stmts), -1, dtype=np.int64)
-    last_writer_edge: dict[tuple[str, int], int] = {}
-    overlaps: dict[tuple[int, int, str], int] = {}
     inc_omega: dict[str, list[np.ndarray]] = {v: [] for v in caps}
-    omega_unsound: list[str] = []
-    apply_ids = [i for i, (s, _l) in enumerate(stmts) if type(s).__name__ == "Apply"]
     n_edges = 0
-    frontier = np.zeros(1, dtype=np.int64)  # node ids
+    frontier = np.zeros(1, dtype=np.int64)
     frontier_codes = init_codes
     depth = 0
     truncated = False
@@ -240,117 +472,102 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_0
             ids[hit] = rid[pos[hit]]
         return ids
 
-    chunk = max(1, chunk_rows // max(K, 1))
-    pending: list[tuple[np.ndarray, np.ndarray]] = []
-    level_new: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-    while len(frontier) or pending:
-        if not pending:
-            pending = [(frontier[i:i + chunk], frontier_codes[i:i + chunk]) for i in range(0, len(frontier), chunk)]
-            frontier = np.zeros(0, dtype=np.int64)
-        fr, frc = pending.pop(0)
-        F = len(fr)
-        rows_src = np.repeat(fr, K)
-        rows_cls = np.tile(np.arange(K, dtype=np.int32), F)
-        rcodes = np.repeat(frc, K, axis=0)
-        st = to_state(rcodes)
-        inp = {k: np.tile(v, F) for k, v in inputs.items()}
-        res = step(spec, st, inp, stmts)
-        post_codes = to_codes(res.post)
-        extra_src: list[np.ndarray] = []
-        extra_cls: list[np.ndarray] = []
-        extra_codes: list[np.ndarray] = []
-        for cv, cap in caps.items():
-            v = cv
-            j = var_names.index(v)
-            at = np.nonzero(rcodes[:, j] == cap)[0]
-            if not len(at):
-                continue
-            st2 = {k: a[at] for k, a in st.items()}
-            st2[v] = st2[v] + 1
-            res2 = step(spec, st2, {k: a[at] for k, a in inp.items()}, stmts)
-            if not np.array_equal(res2.ran, res.ran[at]):
-                omega_unsound.append(v)
-            p1 = res.post[v][at]
-            p2 = res2.post[v]
-            inc_omega[v].append(n_edges + at[(p1 > cap)])
-            follows = (p2 != p1) & (p1 < cap)
-            for r in np.nonzero(follows)[0]:
-                row = at[r]
-                for val in range(int(p1[r]) + 1, cap + 1):
-                    c = post_codes[row].copy()
-                    c[j] = val
-                    extra_src.append(np.array([rows_src[row]]))
-                    extra_cls.append(np.array([rows_cls[row]], dtype=np.int32))
-                    extra_codes.append(c[None, :])
-        # coverage and overlaps (first edge = shortest witness)
-        first = np.argmax(res.ran, axis=0)
-        anyr = res.ran.any(axis=0)
-        new_cov = anyr & (stmt_ran < 0)
-        stmt_ran[new_cov] = n_edges + first[new_cov]
-        for c, lw in res.last_writer.items():
-            for sid in np.unique(lw):
-                if (c, int(sid)) not in last_writer_edge:
-                    last_writer_edge[(c, int(sid))] = n_edges + int(np.argmax(lw == sid))
-        for ia, a in enumerate(apply_ids):
-            for b in apply_ids[ia + 1:]:
-                va, vb = res.apply_values.get(a, {}), res.apply_values.get(b, {})
-                for ch in set(va) & set(vb):
-                    if (a, b, ch) in overlaps:
-                        continue
-                    both = res.ran[:, a] & res.ran[:, b] & (va[ch] != vb[ch])
-                    if both.any():
-                        overlaps[(a, b, ch)] = n_edges + int(np.argmax(both))
-        ev = res.evaluator
-        ev.pre, ev.out, ev.mode = st, res.out, res.mode
-        for pid, e in props:
-            e_props[pid].append(np.broadcast_to(np.asarray(ev.visit(e), dtype=bool), (len(rows_src),)).copy())
-        e_src.append(rows_src)
-        e_cls.append(rows_cls)
-        dkeys = post_codes @ mult
-        e_dkey.append(dkeys)
-        e_mode.append(res.mode)
-        n_edges += len(rows_src)
-        if extra_src:
-            xs, xc, xcodes = np.concatenate(extra_src), np.concatenate(extra_cls), np.concatenate(extra_codes)
-            e_src.append(xs)
-            e_cls.append(xc)
-            e_dkey.append(xcodes @ mult)
-            e_mode.append(np.full(len(xs), -1, dtype=np.int8))  # duplicates of an edge above
-            for lst in e_props.values():
-                lst.append(np.zeros(len(xs), dtype=bool))
-            n_edges += len(xs)
-            all_codes = np.concatenate([post_codes, xcodes])
-            all_src = np.concatenate([rows_src, xs])
-            all_cls = np.concatenate([rows_cls, xc])
-        else:
-            all_codes, all_src, all_cls = post_codes, rows_src, rows_cls
-        all_keys = all_codes @ mult
-        uk, first_idx = np.unique(all_keys, return_index=True)
-        known = lookup(uk)
-        new = known < 0
-        level_new.append((uk[new], all_codes[first_idx[new]], all_src[first_idx[new]],
-                          all_cls[first_idx[new]].astype(np.int32)))
-        if pending:
-            continue
-        # end of a BFS level: register its new states (first discovery = shortest path)
+    chunk = max(1, chunk_rows // 8)
+    while len(frontier):
+        level_new: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        for c0 in range(0, len(frontier), chunk):
+            fr = frontier[c0:c0 + chunk]
+            frc = frontier_codes[c0:c0 + chunk]
+            env = to_state(frc)
+            bits, packed = sigma_of(frc, env)
+            pv = np.ascontiguousarray(packed).view(np.dtype((np.void, packed.shape[1]))).ravel()
+            u, first, inv = np.unique(pv, return_index=True, return_inverse=True)
+            ids_u = np.empty(len(u), dtype=np.int64)
+            new_at: list[int] = []
+            for k, key in enumerate(u.tolist()):
+                sidx = sig_index.get(key)
+                if sidx is None:
+                    sidx = sig_index[key] = len(sig_rep)
+                    sig_rep.append(int(fr[first[k]]))
+                    new_at.append(k)
+                ids_u[k] = sidx
+            if new_at:
+                na = first[np.array(new_at)]
+                add_sigmas(bits[na], fr[na], {k: a[na] for k, a in env.items()})
+            sid = ids_u[inv.reshape(-1)]
+            sig_list.append(sid)
+            gs = np.asarray(g_start, dtype=np.int64)[sid]
+            gc = np.asarray(g_count, dtype=np.int64)[sid]
+            rows_src_local = np.repeat(np.arange(len(fr)), gc)
+            off = np.arange(len(rows_src_local)) - np.repeat(np.cumsum(gc) - gc, gc)
+            grp = np.repeat(gs, gc) + off
+            renv = {k: a[rows_src_local] for k, a in env.items()}
+            lcodes = g_codes_arr[grp]
+            post = eng.successors(renv, lcodes)
+            post_codes = to_codes(post, len(grp))
+            rows_src = fr[rows_src_local]
+            x_src: list[np.ndarray] = []
+            x_grp: list[np.ndarray] = []
+            x_codes: list[np.ndarray] = []
+            for v, j in cap_cols.items():
+                cap = caps[v]
+                at = np.nonzero(frc[rows_src_local, j] == cap)[0]
+                if not len(at):
+                    continue
+                sub = {k: a[at] for k, a in renv.items()}
+                sub2 = dict(sub)
+                sub2[v] = sub[v] + 1
+                p1 = post[v][at]
+                p2 = eng.successors(sub2, lcodes[at])[v]
+                inc_omega[v].append(n_edges + at[p1 > cap])
+                bad = (p2 != p1) & (p2 != p1 + 1)
+                if bad.any():
+                    omega_unsound.append(v)
+                follows = (p2 == p1 + 1) & (p1 < cap)
+                fa = at[follows]
+                if len(fa):
+                    cnt = cap - p1[follows]
+                    rr = np.repeat(fa, cnt)
+                    vals = np.repeat(p1[follows], cnt) + 1 + (np.arange(len(rr)) - np.repeat(np.cumsum(cnt) - cnt,
+                                                                                            cnt))
+                    cc = post_codes[rr].copy()
+                    cc[:, j] = vals
+                    x_src.append(rows_src[rr])
+                    x_grp.append(grp[rr])
+                    x_codes.append(cc)
+            if x_src:
+                all_codes = np.concatenate([post_codes, *x_codes])
+                all_src = np.concatenate([rows_src, *x_src])
+                all_grp = np.concatenate([grp, *x_grp])
+            else:
+                all_codes, all_src, all_grp = post_codes, rows_src, grp
+            all_keys = all_codes @ mult
+            e_src.append(all_src)
+            e_grp.append(all_grp)
+            e_dkey.append(all_keys)
+            n_edges += len(all_src)
+            uk, fi = np.unique(all_keys, return_index=True)
+            known = lookup(uk)
+            new = known < 0
+            level_new.append((uk[new], all_codes[fi[new]], all_src[fi[new]], all_grp[fi[new]]))
         lk = np.concatenate([x[0] for x in level_new])
+        if not len(lk):
+            break
         lc = np.concatenate([x[1] for x in level_new])
         ls = np.concatenate([x[2] for x in level_new])
-        lcl = np.concatenate([x[3] for x in level_new])
-        level_new = []
-        uk2, fi2 = np.unique(lk, return_index=True)
-        nk, ni = uk2, fi2
-        all_codes, all_src, all_cls = lc, ls, lcl
+        lg = np.concatenate([x[3] for x in level_new])
+        nk, ni = np.unique(lk, return_index=True)
         ids = np.arange(n_nodes, n_nodes + len(nk), dtype=np.int64)
         n_nodes += len(nk)
         depth += 1
-        codes_list.append(all_codes[ni])
+        codes_list.append(lc[ni])
         keys_list.append(nk)
         depth_list.append(np.full(len(nk), depth, dtype=np.int32))
-        parent_list.append(all_src[ni])
-        pcls_list.append(all_cls[ni].astype(np.int32))
+        parent_list.append(ls[ni])
+        pgrp_list.append(lg[ni])
         if verbose:
-            print(f"depth {depth}: +{len(nk)} states, {n_nodes} total, {n_edges} edges", flush=True)
+            print(f"depth {depth}: +{len(nk)} states, {n_nodes} total, {n_edges} edges, "
+                  f"{len(sig_rep)} sigmas, {n_groups} groups", flush=True)
         runs.append((nk, ids))
         while len(runs) >= 2 and len(runs[-2][0]) <= 2 * len(runs[-1][0]):
             (ka, ia_), (kb, ib) = runs[-2], runs[-1]
@@ -359,32 +576,56 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_0
             o = np.argsort(kk, kind="stable")
             runs[-2:] = [(kk[o], ii[o])]
         frontier = ids
-        frontier_codes = all_codes[ni]
+        frontier_codes = lc[ni]
         if n_nodes > max_states:
             truncated = True
+            # sigmas of the unexplored frontier (so every node has one)
+            env = to_state(frontier_codes)
+            _bits, packed = sigma_of(frontier_codes, env)
+            sig_list.append(np.array([sig_index.get(bytes(r.tobytes()), -1) for r in packed], dtype=np.int64))
             break
     keys = np.concatenate(keys_list)
     order = np.argsort(keys)
-    dkeys_all = np.concatenate(e_dkey)
+    dkeys_all = np.concatenate(e_dkey) if e_dkey else np.zeros(0, dtype=np.int64)
     pos = np.searchsorted(keys[order], dkeys_all)
     pos = np.minimum(pos, len(keys) - 1)
     found = keys[order][pos] == dkeys_all
     dst = np.where(found, order[pos], -1)
     codes = np.concatenate(codes_list)
+    grp_all = np.concatenate(e_grp) if e_grp else np.zeros(0, dtype=np.int64)
+    g_cls = np.concatenate(g_cls_l) if g_cls_l else np.zeros(0, dtype=np.int64)
+    g_mode = np.concatenate(g_mode_l) if g_mode_l else np.zeros(0, dtype=np.int64)
+    pgrp = np.concatenate(pgrp_list)
     omega_nodes = {v: np.nonzero(codes[:, var_names.index(v)] == cap)[0] for v, cap in caps.items()}
-    g = Graph(spec, var_names, domains, caps, keys, codes, np.concatenate(depth_list),
-              np.concatenate(parent_list), np.concatenate(pcls_list), np.concatenate(e_src),
-              np.concatenate(e_cls), dst, np.concatenate(e_mode),
-              {pid: np.concatenate(v) for pid, v in e_props.items()}, stmt_ran, last_writer_edge,
-              overlaps, stmts, omega_nodes,
-              {v: (np.concatenate(x) if x else np.zeros(0, dtype=np.int64)) for v, x in inc_omega.items()},
-              sorted(set(omega_unsound)), time.perf_counter() - t0, truncated)
+    src = np.concatenate(e_src) if e_src else np.zeros(0, dtype=np.int64)
+    g = Graph(spec, var_names, domains, dict(caps), keys, codes, np.concatenate(depth_list),
+              np.concatenate(parent_list), np.where(pgrp >= 0, g_cls[np.maximum(pgrp, 0)], -1).astype(np.int32),
+              src, g_cls[grp_all].astype(np.int32), dst, g_mode[grp_all].astype(np.int8), stmts,
+              sig=np.concatenate(sig_list) if sig_list else np.zeros(0, dtype=np.int64),
+              sig_rep=np.asarray(sig_rep, dtype=np.int64), grp=grp_all,
+              g_start=np.asarray(g_start, dtype=np.int64), g_count=np.asarray(g_count, dtype=np.int64),
+              g_cls=g_cls, g_mode=g_mode,
+              prop_first={p: (np.concatenate(x) if x else np.zeros(0, dtype=np.int64))
+                          for p, x in prop_first.items()},
+              combo_cls={r: (np.concatenate(x) if x else np.zeros((0, 4), dtype=np.int64))
+                         for r, x in combo_l.items()},
+              stmt_node=stmt_node, stmt_cls=stmt_cls, last_writer=last_writer, overlaps=overlaps,
+              modes_seen=modes_seen, omega_nodes=omega_nodes,
+              inc_at_omega={v: (np.concatenate(x) if x else np.zeros(0, dtype=np.int64))
+                            for v, x in inc_omega.items()},
+              omega_unsound=sorted(set(omega_unsound)), seconds=time.perf_counter() - t0,
+              truncated=truncated, n_sigmas=len(sig_rep), sigma_seconds=t_sigma)
     return g
 
 
 def edge_step(g: Graph, ab: Abstraction, edge: int) -> StepResult:
     """Re-run one edge (for reports)."""
-    st = {v: np.array([val]) for v, val in g.state(int(g.src[edge])).items()}
-    cls = ab.classes[int(g.cls[edge])]
+    return tick_step(g, ab, int(g.src[edge]), int(g.cls[edge]))
+
+
+def tick_step(g: Graph, ab: Abstraction, node: int, cls_i: int) -> StepResult:
+    """Re-run one tick from a node under a class (reference numpy semantics)."""
+    st = {v: np.array([val]) for v, val in g.state(node).items()}
+    cls = ab.classes[cls_i]
     inp = {k: np.array([v]) for k, v in cls.inputs.items()}
     return step(g.spec, st, inp, g.stmts)

@@ -24,7 +24,7 @@ from pss_spec.interp import Interpreter
 from pss_spec.model import Property, Spec
 
 from .abstract import Abstraction
-from .explore import Graph
+from .explore import Graph, monotone_counters
 from .vec import VecEval
 
 __all__ = ["Tick", "Verdict", "check_property", "replay"]
@@ -96,33 +96,37 @@ def _trace_inputs(g: Graph, ab: Abstraction, steps: list[tuple[int, int]]) -> li
 
 def _tags(g: Graph, nodes: list[int]) -> list[str]:
     tags = []
+    exact = monotone_counters(g.spec)
     for v, om in g.omega_nodes.items():
-        if len(om) and np.isin(np.asarray(nodes), om).any():
+        if v not in exact and len(om) and np.isin(np.asarray(nodes), om).any():
             tags.append(f"saturated:{v}>={g.caps[v]}")
     return tags
 
 
 def _global_tags(g: Graph) -> list[str]:
-    return [f"saturated:{v}>={g.caps[v]}" for v, om in g.omega_nodes.items() if len(om)]
+    exact = monotone_counters(g.spec)
+    return [f"saturated:{v}>={g.caps[v]}" for v, om in g.omega_nodes.items() if len(om) and v not in exact]
 
 
 def check_property(g: Graph, ab: Abstraction, p: Property) -> Verdict:
-    valid = g.mode >= 0
     if p.kind in ("invariant", "reachable"):
-        bits = g.props[p.id]
-        hit = valid & (~bits if p.kind == "invariant" else bits)
-        if not hit.any():
+        first = g.prop_first[p.id + ("/false" if p.kind == "invariant" else "/true")]
+        hit = np.nonzero(first >= 0)[0]
+        if not len(hit):
             if g.truncated or not ab.complete:
                 return Verdict(p, "unknown", detail="exploration truncated (--max-states) or input classes "
                                "incomplete: no violation found in the explored part"
                                if p.kind == "invariant" else "not reached in the explored part",
                                tags=_global_tags(g))
             return Verdict(p, "proved" if p.kind == "invariant" else "unreachable",
-                           detail=f"exhaustive over {g.n_states} states and {g.n_edges} transitions",
+                           detail=f"exhaustive over {g.n_states} states and {g.n_edges} transitions "
+                           f"({g.n_sigmas} distinct state-predicate valuations)",
                            tags=_global_tags(g))
-        edges = np.nonzero(hit)[0]
-        best = edges[np.argmin(g.depth[g.src[edges]])]
-        steps = [*g.path(int(g.src[best])), (int(g.src[best]), int(g.cls[best]))]
+        # sigma ids are in BFS order and each sigma's representative is its shallowest state
+        reps = g.sig_rep[hit]
+        k = int(np.argmin(g.depth[reps]))
+        node = int(reps[k])
+        steps = [*g.path(node), (node, int(first[hit[k]]))]
         return _confirm(g, ab, p, steps, "refuted" if p.kind == "invariant" else "reachable")
     return _response(g, ab, p)
 
@@ -167,72 +171,73 @@ def _response_violated(spec: Spec, p: Property, trace: list[Tick]) -> bool:
 
 
 def _response(g: Graph, ab: Abstraction, p: Property) -> Verdict:
-    trig = g.props[p.id + "/trigger"]
-    ex = g.props[p.id]
+    """BFS over graph x monitor. Monitor value r: 0 = nothing pending, 1..N = ticks left for the
+    oldest pending obligation. An edge (a class group) may carry several (trigger, expr)
+    combinations (its classes differ only in property features): each is a monitor move."""
+    combo = g.combo_cls[p.id]  # group x 4
     N = p.within
-    valid = (g.mode >= 0) | True  # saturation duplicates carry no bits: use the original's
     n = g.n_states
-    # CSR over edges (duplicates from saturation inherit bits of their original edge)
-    dup = g.mode < 0
-    if dup.any():
-        # an ω duplicate follows the edge with the same (src, cls) that precedes it
-        orig = np.nonzero(~dup)[0]
-        key_o = g.src[orig].astype(np.int64) * 65536 + g.cls[orig]
-        o_sort = np.argsort(key_o)
-        kd = g.src[dup].astype(np.int64) * 65536 + g.cls[dup]
-        pos = o_sort[np.searchsorted(key_o[o_sort], kd)]
-        trig = trig.copy()
-        ex = ex.copy()
-        trig[dup] = trig[orig[pos]]
-        ex[dup] = ex[orig[pos]]
-    del valid
+    M = N + 1
     ok_e = g.dst >= 0
     order = np.argsort(g.src, kind="stable")
     starts = np.searchsorted(g.src[order], np.arange(n + 1))
-    # monitor value: 0 = nothing pending, r in 1..N = ticks left for the oldest obligation
-    M = N + 1
     seen = np.full(n * M, -1, dtype=np.int64)  # parent product node
     pedge = np.full(n * M, -1, dtype=np.int64)
+    pcls = np.full(n * M, -1, dtype=np.int64)
     seen[0] = 0
     frontier = np.array([0], dtype=np.int64)
-    viol_edge = -1
-    viol_from = -1
-    while len(frontier) and viol_edge < 0:
+    viol: tuple[int, int, int] | None = None  # (edge, class, from product node)
+    while len(frontier) and viol is None:
         s = frontier // M
         r = frontier % M
         cnt = starts[s + 1] - starts[s]
         rep = np.repeat(np.arange(len(frontier)), cnt)
-        eidx = order[np.concatenate([np.arange(a, b) for a, b in zip(starts[s], starts[s + 1], strict=True)])
-                     if len(s) else np.zeros(0, dtype=np.int64)]
+        off = np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+        eidx = order[np.repeat(starts[s], cnt) + off]
         rr = r[rep]
-        e_ex = ex[eidx]
-        e_tr = trig[eidx]
-        bad = (~e_ex) & (((rr == 1)) | ((rr == 0) & e_tr & (N == 0)))
-        if bad.any():
-            k = int(np.argmax(bad))
-            viol_edge = int(eidx[k])
-            viol_from = int(frontier[rep[k]])
+        cc = combo[g.grp[eidx]]  # rows x 4
+        nxt_l, src_l, e_l, c_l = [], [], [], []
+        for k in range(4):
+            tr, ex = k >> 1, k & 1
+            has = cc[:, k] >= 0
+            if not has.any():
+                continue
+            bad = has & (not ex) & ((rr == 1) | ((rr == 0) & bool(tr) & (N == 0)))
+            if bad.any():
+                i = int(np.argmax(bad))
+                viol = (int(eidx[i]), int(cc[i, k]), int(frontier[rep[i]]))
+                break
+            nr = np.zeros(len(rr), dtype=np.int64) if ex else np.where(rr > 0, rr - 1, N if tr else 0)
+            keep = has & ok_e[eidx]
+            nxt_l.append(g.dst[eidx[keep]].astype(np.int64) * M + nr[keep])
+            src_l.append(frontier[rep[keep]])
+            e_l.append(eidx[keep])
+            c_l.append(cc[keep, k])
+        if viol is not None:
             break
-        nr = np.where(e_ex, 0, np.where(rr > 0, rr - 1, np.where(e_tr, N, 0)))
-        keep = ok_e[eidx]
-        nxt = g.dst[eidx].astype(np.int64) * M + nr
-        nxt, src_p, ed = nxt[keep], frontier[rep][keep], eidx[keep]
+        if not nxt_l:
+            break
+        nxt = np.concatenate(nxt_l)
+        src_p = np.concatenate(src_l)
+        ed = np.concatenate(e_l)
+        cl = np.concatenate(c_l)
         u, fi = np.unique(nxt, return_index=True)
         new = seen[u] < 0
         seen[u[new]] = src_p[fi[new]]
         pedge[u[new]] = ed[fi[new]]
+        pcls[u[new]] = cl[fi[new]]
         frontier = u[new]
-    if viol_edge < 0:
+    if viol is None:
         if g.truncated or not ab.complete:
             return Verdict(p, "unknown", detail="exploration truncated: no violation in the explored part",
                            tags=_global_tags(g))
         return Verdict(p, "proved", detail=f"exhaustive over the graph x monitor (within {N} ticks)",
                        tags=_global_tags(g))
-    steps: list[tuple[int, int]] = [(int(g.src[viol_edge]), int(g.cls[viol_edge]))]
-    node = viol_from
+    e0, c0, node = viol
+    steps: list[tuple[int, int]] = [(int(g.src[e0]), c0)]
     while node != 0:
         e = int(pedge[node])
-        steps.append((int(g.src[e]), int(g.cls[e])))
+        steps.append((int(g.src[e]), int(pcls[node])))
         node = int(seen[node])
     steps.reverse()
     return _confirm(g, ab, p, steps, "refuted")

@@ -1,0 +1,270 @@
+"""Per-state class reduction: the tick's behaviour as a function of (state predicates, input class).
+
+Every condition, assigned value, the mode, statement coverage and every property of one tick is
+a boolean term over input atoms and *state predicates* (:class:`pss_check.abstract.SymTick`).
+For a discrete state, the valuation of all state predicates is its **sigma**; every state with
+the same sigma (and the same values of the value variables) makes the same branch decisions for
+every input class. So, per distinct sigma (cached), the term DAG is evaluated on the whole
+class x feature matrix at once (numpy, no solver: the classes are exactly the satisfiable
+feature valuations, found once by z3), and the classes are grouped by what they do to the
+state: which guarded value of every variable the tick selects, and the mode. Each state is then
+stepped only with one representative class per group. Properties are decided per sigma: an
+invariant fails in a state iff some class violates it under the state's sigma.
+
+State expressions (``("s", key)`` leaves of the symbolic tick) are evaluated on arrays of
+states by parsing their text (:func:`state_eval`), never with ``eval``.
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from pss_spec.expr import BOOL
+from pss_spec.model import Apply, Assign, If
+
+from .abstract import Abstraction, eval_terms
+from .vec import VecEval, number_statements
+
+__all__ = ["SigmaEngine", "SigmaTables", "state_eval"]
+
+_BIN = {ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply}
+_CMP = {ast.Lt: np.less, ast.LtE: np.less_equal, ast.Gt: np.greater, ast.GtE: np.greater_equal,
+        ast.Eq: np.equal, ast.NotEq: np.not_equal}
+
+
+def _ev(node: ast.AST, env: Mapping[str, Any]) -> Any:
+    if isinstance(node, ast.Expression):
+        return _ev(node.body, env)
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, ast.Name):
+        return env[node.id]
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        return np.negative(_ev(node.operand, env))
+    if isinstance(node, ast.BinOp):
+        a, b = _ev(node.left, env), _ev(node.right, env)
+        if isinstance(node.op, ast.Div):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.true_divide(a, b)
+        return _BIN[type(node.op)](a, b)
+    if isinstance(node, ast.Compare) and len(node.ops) == 1:
+        return _CMP[type(node.ops[0])](_ev(node.left, env), _ev(node.comparators[0], env))
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+        args = [_ev(a, env) for a in node.args]
+        f = node.func.id
+        if f == "abs":
+            return np.abs(args[0])
+        if f == "min":
+            return np.where(args[1] < args[0], args[1], args[0])
+        if f == "max":
+            return np.where(args[1] > args[0], args[1], args[0])
+        if f == "sqrt":
+            with np.errstate(invalid="ignore"):
+                return np.sqrt(np.asarray(args[0], dtype=float))
+        if f == "sin":
+            return np.sin(np.radians(args[0]))
+        if f == "cos":
+            return np.cos(np.radians(args[0]))
+    raise ValueError(f"cannot evaluate state expression node {ast.dump(node)}")  # pragma: no cover
+
+
+_PARSED: dict[str, ast.AST] = {}
+
+
+def state_eval(key: str, env: Mapping[str, Any]) -> Any:
+    """Evaluate the text of a state expression (as built by the symbolic tick) on arrays."""
+    tree = _PARSED.get(key)
+    if tree is None:
+        tree = _PARSED[key] = ast.parse(key, mode="eval")
+    return _ev(tree, env)
+
+
+@dataclass
+class SigmaTables:
+    """Per-sigma results, appended batch by batch (sigma ids are in discovery = BFS order)."""
+
+    g_start: list[int]          # sigma -> first group id
+    g_count: list[int]          # sigma -> number of groups
+    g_cls: list[int]            # group -> representative class
+    g_codes: list[np.ndarray]   # group -> leaf code per variable (chunks)
+    g_mode: list[int]           # group -> mode index
+    g_combo_cls: dict[str, list[np.ndarray]]  # response id -> group x 4 class (-1: combo absent)
+    first_cls: dict[str, list[int]]           # invariant/reachable id -> sigma -> class (-1 none)
+
+
+class SigmaEngine:
+    """Evaluates the symbolic tick per sigma; see the module docstring."""
+
+    def __init__(self, ab: Abstraction, props: list[tuple[str, Any]], response_ids: set[str]) -> None:
+        spec = ab.spec
+        sym = ab.sym
+        self.ab = ab
+        self.spec = spec
+        terms = sym.terms
+        self.terms = terms
+        self.K = len(ab.classes)
+        self.var_names = [v.name for v in spec.variables]
+        sym.prop_ctx = True
+        self.props: list[tuple[str, int]] = [(pid, sym.prop_term(e)) for pid, e in props]
+        nodes = terms.nodes
+        self.pred_ids = [i for i, n in enumerate(nodes) if n[0] == "s"]
+        self.pred_keys = [str(nodes[i][1]) for i in self.pred_ids]
+        # targets ------------------------------------------------------------------------
+        self.leaves: dict[str, list[tuple[int, Any]]] = {v: list(sym.state[v]) for v in self.var_names}
+        self.mode_leaves = [(g, spec.modes.index(str(leaf[1]))) for g, leaf in sym.mode]
+        self.stmts = number_statements(spec)
+        self.pcs = list(sym.pcs)
+        assert len(self.pcs) == len(self.stmts)
+        self.response_ids = response_ids
+        targets: list[int] = []
+        for v in self.var_names:
+            for g, leaf in self.leaves[v]:
+                targets.append(g)
+                if leaf[0] == "b":
+                    targets.append(int(leaf[1]))
+        targets += [g for g, _m in self.mode_leaves] + self.pcs + [t for _p, t in self.props]
+        # the DAG below the targets, stopping at pure (input-only) nodes
+        need: set[int] = set()
+        pure_need: set[int] = set()
+        stack = list(targets)
+        while stack:
+            t = stack.pop()
+            if t in need or t in pure_need or t <= 1:
+                continue
+            if terms.pure[t]:
+                pure_need.add(t)
+                continue
+            need.add(t)
+            n = nodes[t]
+            if n[0] in ("not", "and"):
+                stack.extend(int(c) for c in n[1:])
+        self.order = sorted(need)
+        self.pure_ids = sorted(pure_need)
+        pure_vals = eval_terms(sym, self.pure_ids, ab.input_arrays()) if self.K else np.zeros((0, 0), bool)
+        self.pure_col = {t: pure_vals[:, j] for j, t in enumerate(self.pure_ids)}
+        self.pred_pos = {t: j for j, t in enumerate(self.pred_ids)}
+        # leaf codes: 2 * leaf index + bit (the value of a boolean leaf)
+        self.radix = [2 * len(self.leaves[v]) for v in self.var_names]
+        # writers per channel (for last-writer) and the Apply pairs (for overlaps)
+        self.apply_ids = [i for i, (s, _l) in enumerate(self.stmts) if isinstance(s, Apply)]
+        self.writers: dict[str, list[int]] = {c: [] for c in spec.commands}
+        for i, (s, _l) in enumerate(self.stmts):
+            if isinstance(s, Assign) and s.target_kind != "var":
+                self.writers[s.target].append(i)
+            elif isinstance(s, Apply):
+                for a in spec.output_by_name[s.output].assigns:
+                    self.writers[a.target].append(i)
+        self.apply_expr: dict[tuple[int, str], Any] = {}
+        for i in self.apply_ids:
+            s = self.stmts[i][0]
+            assert isinstance(s, Apply)
+            for a in spec.output_by_name[s.output].assigns:
+                self.apply_expr[(i, a.target)] = a.expr
+        self.inputs = ab.input_arrays()
+
+    # ---- sigma of states ------------------------------------------------------------
+    def sigma_bits(self, env: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+        """n x n_preds boolean matrix of the state predicates."""
+        out = np.empty((n, len(self.pred_keys)), dtype=bool)
+        for j, k in enumerate(self.pred_keys):
+            out[:, j] = np.broadcast_to(np.asarray(state_eval(k, env), dtype=bool), (n,))
+        return out
+
+    # ---- one batch of new sigmas ----------------------------------------------------
+    def evaluate(self, bits: np.ndarray) -> dict[int, np.ndarray]:
+        """Every needed node as an (n_sigma x K) boolean array."""
+        ns, K = bits.shape[0], self.K
+        memo: dict[int, np.ndarray] = {0: np.zeros((ns, K), bool), 1: np.ones((ns, K), bool)}
+        nodes = self.terms.nodes
+        for t, col in self.pure_col.items():
+            memo[t] = np.broadcast_to(col[None, :], (ns, K))
+        for t in self.order:
+            n = nodes[t]
+            if n[0] == "s":
+                memo[t] = np.broadcast_to(bits[:, self.pred_pos[t]][:, None], (ns, K))
+            elif n[0] == "not":
+                memo[t] = ~memo[int(n[1])]
+            else:
+                memo[t] = memo[int(n[1])] & memo[int(n[2])]
+        return memo
+
+    def leaf_codes(self, memo: dict[int, np.ndarray], ns: int) -> np.ndarray:
+        """(ns x K x n_vars) leaf code of every variable."""
+        out = np.zeros((ns, self.K, len(self.var_names)), dtype=np.int64)
+        for j, v in enumerate(self.var_names):
+            got = np.zeros((ns, self.K), dtype=np.int64)
+            hits = np.zeros((ns, self.K), dtype=np.int64)
+            for i, (g, leaf) in enumerate(self.leaves[v]):
+                m = memo[g]
+                hits += m
+                code = 2 * i + (memo[int(leaf[1])].astype(np.int64) if leaf[0] == "b" else 0)
+                got = np.where(m, code, got)
+            if (hits != 1).any():  # pragma: no cover - the symbolic tick is exhaustive by construction
+                raise RuntimeError(f"guards of {v} are not a partition")
+            out[:, :, j] = got
+        return out
+
+    def mode_of(self, memo: dict[int, np.ndarray], ns: int) -> np.ndarray:
+        out = np.full((ns, self.K), self.spec.modes.index(self.spec.default_state), dtype=np.int64)
+        for g, m in self.mode_leaves:
+            out = np.where(memo[g], m, out)
+        return out
+
+    # ---- successors -------------------------------------------------------------------
+    def successors(self, env: Mapping[str, np.ndarray], codes: np.ndarray) -> dict[str, np.ndarray]:
+        """Post-state values for rows (pre-state ``env``) with leaf codes ``codes`` (rows x vars)."""
+        post: dict[str, np.ndarray] = {}
+        n = codes.shape[0]
+        for j, v in enumerate(self.var_names):
+            var = self.spec.variable_by_name[v]
+            idx = codes[:, j] // 2
+            bit = codes[:, j] % 2
+            dt = bool if var.type == BOOL else (np.int64 if var.kind == "counter" else float)
+            res = np.zeros(n, dtype=dt)
+            for i, (_g, leaf) in enumerate(self.leaves[v]):
+                m = idx == i
+                if not m.any():
+                    continue
+                if leaf[0] == "k":
+                    res[m] = leaf[1]
+                elif leaf[0] == "b":
+                    res[m] = bit[m].astype(bool)
+                else:
+                    sub = {k: a[m] for k, a in env.items()}
+                    res[m] = np.broadcast_to(state_eval(str(leaf[1]), sub), (int(m.sum()),))
+            post[v] = res
+        return post
+
+
+def writer_witness(eng: SigmaEngine, memo: dict[int, np.ndarray]) -> dict[tuple[str, int], np.ndarray]:
+    """(channel, stmt) -> (ns x K) 'stmt is the last writer of channel' for every Apply/Assign."""
+    out: dict[tuple[str, int], np.ndarray] = {}
+    for c, ws in eng.writers.items():
+        later = np.zeros_like(memo[0])
+        for w in reversed(ws):
+            pc = memo.get(eng.pcs[w])
+            if pc is None:
+                pc = memo[0] if eng.pcs[w] == 0 else memo[1]
+            out[(c, w)] = pc & ~later
+            later = later | pc
+    return out
+
+
+def apply_values(eng: SigmaEngine, a: int, b: int, ch: str, rep_env: Mapping[str, np.ndarray],
+                 rows: np.ndarray, cls: np.ndarray) -> np.ndarray:
+    """Whether Apply a and Apply b write different values to ch on (rep state row, class) pairs."""
+    ev = VecEval(eng.spec, inputs={k: v[cls] for k, v in eng.inputs.items()})
+    ev.state = {k: v[rows] for k, v in rep_env.items()}
+    ev.cmd = {c: eng.inputs[c][cls] for c in eng.spec.commands}
+    va = np.broadcast_to(np.asarray(ev.visit(eng.apply_expr[(a, ch)]), dtype=float), (len(rows),))
+    vb = np.broadcast_to(np.asarray(ev.visit(eng.apply_expr[(b, ch)]), dtype=float), (len(rows),))
+    return np.asarray(va != vb)
+
+
+def is_if(s: Any) -> bool:
+    return isinstance(s, If)
