@@ -1,0 +1,56 @@
+"""``python -m pss_check.export_cli SPEC --to promela|uppaal -o FILE``: export a spec's tick,
+with pss-check's input abstraction, to SPIN (Promela) or UPPAAL (XML).
+
+Exit codes: 0 written; 2 invalid spec, bad usage, or a construct the finite model cannot
+express (the :class:`~pss_check.export_promela.ExportError` message is printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from pss_spec import DEFAULT_SPEC, SpecError, load
+
+from .abstract import Unsupported
+from .export_promela import ExportError, build_model, export_promela
+from .export_uppaal import export_uppaal
+
+__all__ = ["export", "main"]
+
+
+def export(spec_path: str | Path, to: str) -> str:
+    """The exported model text of the spec at ``spec_path`` (``to``: promela or uppaal)."""
+    spec = load(spec_path)
+    model = build_model(spec)
+    return export_promela(spec, model) if to == "promela" else export_uppaal(spec, model)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="pss-check-export",
+                                 description="Export a PSS spec to Promela (SPIN) or UPPAAL XML.")
+    ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
+    ap.add_argument("--to", choices=("promela", "uppaal"), required=True, help="target checker")
+    ap.add_argument("-o", "--output", type=Path, help="write here instead of stdout")
+    args = ap.parse_args(argv)
+    try:
+        text = export(args.spec, args.to)
+    except SpecError as exc:
+        print(str(exc), file=sys.stderr)
+        return 2
+    except (ExportError, Unsupported) as exc:
+        print(f"pss-check-export: error: cannot export: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"pss-check-export: error: {exc}", file=sys.stderr)
+        return 2
+    if args.output:
+        args.output.write_text(text)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
