@@ -101,12 +101,10 @@ def run_spin(pml: str, workdir: Path, timeout: float, memlim_mb: int, depth: int
         return {**res, "status": "timeout", "stage": "gcc"}
     if rc != 0:
         return {**res, "status": "error", "stage": "gcc", "output": out[-2000:]}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     pan = ["./pan", "-A", f"-m{depth}", f"-w{hash_bits}"]
     out, s_pan, rc = _run(pan, workdir, left())
     res["pan"] = " ".join(pan)
     res["pan_wall_seconds"] = round(s_pan, 3)
-    res["pan_max_rss_mb"] = round(max(before, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024, 1)
     res.update(parse_pan(out))
     if rc is None:
         return {**res, "status": "timeout", "stage": "pan"}
@@ -206,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'SPIN':12s} {fmt(sp.get('states'), 0):>10s} {fmt(sp.get('transitions'), 0):>12s} "
           f"{fmt(sp.get('pan_seconds')):>9s} {fmt(sp.get('memory_mb'), 1):>10s}  pan ({st}); "
           f"spin -a {fmt(sp.get('spin_a_seconds'))} s, gcc {fmt(sp.get('gcc_seconds'))} s, "
-          f"pan wall {fmt(sp.get('pan_wall_seconds'))} s, rss {fmt(sp.get('pan_max_rss_mb'), 1)} MB")
+          f"pan wall {fmt(sp.get('pan_wall_seconds'))} s")
     if "same_states" in rec:
         print(f"ratio SPIN/pss-check: time {rec['ratio_time_spin_over_check']:.2f}, memory "
               f"{rec['ratio_memory_spin_over_check']:.2f}, transitions {rec['spin_transitions_per_check_edge']:.2f}; "

@@ -23,13 +23,13 @@ Model shape (Promela)::
 
     active proctype shield() {
       do
-      :: atomic { if :: cls = 0 :: ... :: cls = K-1 fi;       /* the input class */
-                  d_step { decode atoms; shadow runs; tick; asserts; saturate; cls = 0 };
+      :: atomic { if :: cls0 = M_0 :: ... :: cls0 = M_K-1 fi;  /* the class, as atom bit masks */
+                  d_step { decode atoms; shadow runs; tick; asserts; saturate; cls0 = 0 };
                   [omega follow-up choice] }
       od }
 
 Only the discrete state is stored: every auxiliary used within the ``d_step`` is ``hidden``,
-and the two auxiliaries read across steps of the atomic sequence (``cls`` and the follow-up
+and the two auxiliaries read across steps of the atomic sequence (the class masks ``cls<i>`` and the follow-up
 flags) are reset to 0 before the sequence ends. SPIN's *states stored* therefore equals the
 number of reachable discrete states, and *transitions* (= stored + matched) equals
 pss-check's transitions + 1 (SPIN counts the initial state as stored). Compile with
@@ -736,6 +736,21 @@ def export_promela(spec: Spec, model: TickModel | None = None) -> str:
             raise ExportError(f"{p.loc}: property kind {p.kind!r}")
     values = m.atom_values()
     anames = sorted(values, key=lambda s: int(s[1:]))
+    # the class is chosen as bit masks of its atomic predicates (one assignment per 31 atoms),
+    # decoded inside the d_step (SPIN limits the length of a d_step and of an inline)
+    bitnames = list(anames) + (["fsafe"] if m.failsafe_classes else [])
+    n_masks = max(1, -(-len(bitnames) // 31))
+    masks = [f"cls{i}" for i in range(n_masks)]
+
+    def mask_of(k: int) -> list[int]:
+        out = [0] * n_masks
+        for j, a in enumerate(bitnames):
+            bit = (k in m.failsafe_classes) if a == "fsafe" else bool(values[a][k])
+            if bit:
+                out[j // 31] |= 1 << (j % 31)
+        return out
+
+    decode = [f"    {a} = ({masks[j // 31]} >> {j % 31}) & 1;" for j, a in enumerate(bitnames)]
 
     L: list[str] = []
     L.append(f"/* Promela model of the PSS spec '{spec.name}' {spec.version} (sha256 {spec.sha256[:16]}),")
@@ -769,7 +784,8 @@ def export_promela(spec: Spec, model: TickModel | None = None) -> str:
         L.append("#endif")
     L.append("")
     L.append("/* read across steps of the atomic tick, reset to 0 before it ends */")
-    L.append(f"{_ptype(0, K - 1)} cls = 0; /* the input class */")
+    for c0 in masks:
+        L.append(f"int {c0} = 0; /* the input class: bit j = atomic predicate j */")
     for c in down:
         L.append(f"bit hf_{c} = 0; /* {c} came down from its cap: every value up to it follows */")
     L.append("")
@@ -797,25 +813,16 @@ def export_promela(spec: Spec, model: TickModel | None = None) -> str:
     for cl in m.ab.classes:
         L.append(f"/* class {cl.index}: " + ", ".join(f"{k}={_num(v)}" for k, v in cl.inputs.items()) + " */")
     L.append("")
-    L.append("inline decode() {")
-    L.append("  if")
-    for k in range(K):
-        bits = "; ".join(f"{a} = {int(values[a][k])}" for a in anames)
-        fs = ("fsafe = " + ("1" if k in m.failsafe_classes else "0")) if m.failsafe_classes else ""
-        body = "; ".join(x for x in (bits, fs) if x) or "skip"
-        L.append(f"  :: cls == {k} -> {body}")
-    L.append("  fi")
-    L.append("}")
-    L.append("")
     L.append("active proctype shield() {")
     L.append("  do")
     L.append("  :: atomic {")
     L.append("    if")
     for k in range(K):
-        L.append(f"    :: cls = {k}")
+        L.append("    :: " + "; ".join(f"{c0} = {v}" for c0, v in zip(masks, mask_of(k), strict=True))
+                 + f" /* class {k} */")
     L.append("    fi;")
     L.append("    d_step {")
-    L.append("    decode();")
+    L += decode
     if m.failsafe_classes:
         L.append("    if :: fsafe -> skip :: else ->")
     L += shadow
@@ -830,7 +837,7 @@ def export_promela(spec: Spec, model: TickModel | None = None) -> str:
             L.append(f"    v_{v.name} = w_{v.name};")
     if m.failsafe_classes:
         L.append("    fi;")
-    L.append("    cls = 0")
+    L.append("    " + "; ".join(f"{c0} = 0" for c0 in masks))
     L.append("    };")
     if down:
         L.append("    /* saturation: from 'cap or more' a count-down reaches every value up to cap */")
