@@ -119,10 +119,19 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
             eprops.append((p.id + "/trigger", p.trigger))
     g = explore(ab, eprops, max_states=max_states)
     timings["exploration"] = time.perf_counter() - t
+    comp = None
     if g.truncated:
-        unknown = True
-        findings.append(Finding("warning", "truncated", f"exploration stopped at {g.n_states} states "
-                                f"(--max-states {max_states}); proofs below are 'unknown'", _spec_loc(spec)))
+        t2 = time.perf_counter()
+        from .compose import compositional
+        comp = compositional(ab, eprops, g.caps)
+        timings["compositional"] = time.perf_counter() - t2
+        findings.append(Finding("warning", "truncated", f"exact exploration stopped at {g.n_states} states "
+                                f"(--max-states {max_states}, complete to depth {int(g.depth.max()) - 1}): "
+                                "refutations below are shortest; proofs come from the compositional "
+                                "over-approximation; dead-code, counter and liveness analyses are skipped",
+                                _spec_loc(spec),
+                                [f"components: {comp.components}", f"component states: {comp.component_states}",
+                                 f"product sigmas: {comp.product_sigmas}"] + ([comp.reason] if comp.reason else [])))
     if g.omega_unsound:
         unknown = True
         findings.append(Finding("warning", "unknown", "saturation changed a branch decision for "
@@ -168,6 +177,13 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
     if "properties" in only:
         for p in spec.properties:
             v = check_property(g, ab, p)
+            if v.verdict == "unknown" and comp is not None and comp.result.get(p.id) == "holds" \
+                    and not g.omega_unsound and ab.complete:
+                v = Verdict(p, "proved" if p.kind == "invariant" else "unreachable",
+                            detail=f"compositional proof: holds on all {comp.product_sigmas} products of the "
+                            f"components' state-predicate valuations x all {len(ab.classes)} input classes "
+                            f"(components {comp.components}, {comp.component_states} states)",
+                            tags=["compositional"])
             verdicts.append(v)
             if v.verdict == "unknown":
                 unknown = True

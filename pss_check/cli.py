@@ -36,8 +36,9 @@ def main(argv: list[str] | None = None) -> int:
                     help=f"run only these analyses ({', '.join(ANALYSES)})")
     ap.add_argument("--timings", action="store_true", help="print the time of each analysis")
     ap.add_argument("--save-traces", type=Path, metavar="DIR", help="write counterexamples (JSONL + pytest)")
-    ap.add_argument("--max-states", type=int, default=60_000,
-                    help="exploration budget in states (default 60000); beyond it proofs are unknown")
+    ap.add_argument("--max-states", type=int, default=200_000,
+                    help="exact-exploration budget in states (default 200000); beyond it, proofs come from "
+                    "the compositional over-approximation")
     ap.add_argument("--timeout-ms", type=int, default=10_000, help="z3 timeout per query")
     ap.add_argument("-o", "--output", type=Path, help="write the report here instead of stdout")
     args = ap.parse_args(argv)

@@ -263,7 +263,11 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = 5_0
 
 
 def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, caps: dict[str, int],
-             chunk_rows: int, verbose: bool) -> Graph:
+             chunk_rows: int, verbose: bool, free: dict[str, list[Any]] | None = None) -> Graph:
+    """``free``: variables outside the explored component, name -> alternative values (one list
+    entry per alternative, all lists of equal length): every tick, each state is stepped with
+    each alternative for them, and they are reset to the first alternative afterwards
+    (an over-approximation used by :mod:`pss_check.compose`)."""
     t0 = time.perf_counter()
     spec = ab.spec
     stmts = number_statements(spec)
@@ -444,7 +448,16 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
         return bits, packed
 
     # ---- BFS --------------------------------------------------------------------------
-    init_codes = to_codes({v.name: np.array([v.init]) for v in spec.variables}, 1)
+    init_vals = {v.name: np.array([v.init]) for v in spec.variables}
+    free_codes: np.ndarray | None = None
+    free_cols = [j for j, v in enumerate(var_names) if free and v in free]
+    if free:
+        n_alt = len(next(iter(free.values())))
+        fc = to_codes({v: np.array(free[v] if v in free else [init_vals[v][0]] * n_alt) for v in var_names}, n_alt)
+        free_codes = fc[:, free_cols]
+        for v in free:
+            init_vals[v] = np.array([free[v][0]])
+    init_codes = to_codes(init_vals, 1)
     codes_list = [init_codes]
     keys_list = [init_codes @ mult]
     depth_list = [np.zeros(1, dtype=np.int32)]
@@ -472,12 +485,17 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
             ids[hit] = rid[pos[hit]]
         return ids
 
-    chunk = max(1, chunk_rows // 8)
+    chunk = max(1, chunk_rows // (8 * (len(free_codes) if free_codes is not None else 1)))
     while len(frontier):
         level_new: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         for c0 in range(0, len(frontier), chunk):
             fr = frontier[c0:c0 + chunk]
             frc = frontier_codes[c0:c0 + chunk]
+            if free_codes is not None:
+                n_alt = len(free_codes)
+                fr = np.repeat(fr, n_alt)
+                frc = np.repeat(frc, n_alt, axis=0)
+                frc[:, free_cols] = np.tile(free_codes, (len(frc) // n_alt, 1))
             env = to_state(frc)
             bits, packed = sigma_of(frc, env)
             pv = np.ascontiguousarray(packed).view(np.dtype((np.void, packed.shape[1]))).ravel()
@@ -505,6 +523,8 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
             lcodes = g_codes_arr[grp]
             post = eng.successors(renv, lcodes)
             post_codes = to_codes(post, len(grp))
+            if free_codes is not None:
+                post_codes[:, free_cols] = free_codes[0]
             rows_src = fr[rows_src_local]
             x_src: list[np.ndarray] = []
             x_grp: list[np.ndarray] = []

@@ -1,0 +1,163 @@
+"""Compositional over-approximation: proofs when the exact product is too large to enumerate.
+
+The discrete state splits into components: the strongly connected components of the
+*state dependency* graph (v depends on u when a guard or value selected for v's update reads a
+predicate or expression over u). Components are explored in topological order, each alone:
+its upstream variables are **free** — every tick, each state is stepped with one representative
+upstream state per distinct upstream predicate valuation (from the upstream component's own
+exploration), and unrelated variables stay at reset. Every reachable state of the product
+projects onto reachable states of every component, so the product of the components'
+state-predicate valuations contains the valuation (sigma) of every reachable product state.
+Deciding an invariant on all those product sigmas x all input classes (the term DAG, as in
+:mod:`pss_check.sigma`) is therefore a sound proof; a product sigma that violates it may be
+spurious, so a violation found here is never reported as a refutation (those come, shortest,
+from the exact BFS). Likewise a ``reachable`` query false on every product sigma is unreachable.
+"""
+
+from __future__ import annotations
+
+import ast
+import itertools
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+
+from .abstract import Abstraction
+from .explore import _explore
+from .sigma import SigmaEngine
+
+__all__ = ["Compositional", "compositional"]
+
+
+@dataclass
+class Compositional:
+    components: list[list[str]]
+    component_states: list[int]
+    product_sigmas: int
+    #: property id -> "holds" (invariant true / reachable false on every product sigma) or "open"
+    result: dict[str, str] = field(default_factory=dict)
+    reason: str = ""
+
+
+def _names(key: str, var_names: set[str]) -> set[str]:
+    return {n.id for n in ast.walk(ast.parse(key, mode="eval")) if isinstance(n, ast.Name)} & var_names
+
+
+def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str, int],
+                  max_states: int = 2_000_000, max_product: int = 200_000) -> Compositional:
+    spec = ab.spec
+    resp = {pid[: -len("/trigger")] for pid, _e in props if pid.endswith("/trigger")}
+    eng = SigmaEngine(ab, props, resp)
+    vars_ = eng.var_names
+    vset = set(vars_)
+    pred_vars = [_names(k, vset) for k in eng.pred_keys]
+    pred_of = dict(zip(eng.pred_ids, range(len(eng.pred_ids)), strict=True))
+    nodes = eng.terms.nodes
+    deps: dict[str, set[str]] = {v: set() for v in vars_}
+    value_reads: dict[str, set[str]] = {v: set() for v in vars_}  # leaves reading values
+    for v in vars_:
+        stack: list[int] = []
+        for g, leaf in eng.leaves[v]:
+            stack.append(g)
+            if leaf[0] == "b":
+                stack.append(int(leaf[1]))
+            elif leaf[0] == "s":
+                deps[v] |= _names(str(leaf[1]), vset)
+                value_reads[v] |= _names(str(leaf[1]), vset)
+        seen: set[int] = set()
+        while stack:
+            t = stack.pop()
+            if t in seen or t <= 1:
+                continue
+            seen.add(t)
+            n = nodes[t]
+            if n[0] == "s":
+                deps[v] |= pred_vars[pred_of[t]]
+            elif n[0] in ("not", "and"):
+                stack.extend(int(c) for c in n[1:])
+    dg: nx.DiGraph = nx.DiGraph()
+    dg.add_nodes_from(vars_)
+    dg.add_edges_from((u, v) for v in vars_ for u in deps[v] if u != v)
+    cond = nx.condensation(dg)
+    comps = [sorted(cond.nodes[c]["members"], key=vars_.index) for c in nx.topological_sort(cond)]
+    comp_of = {v: i for i, c in enumerate(comps) for v in c}
+    # upstream variables whose values (not only predicates) a downstream update reads
+    value_deps = {u for v in vars_ for u in value_reads[v] if comp_of[u] != comp_of[v]}
+    out = Compositional(comps, [], 0)
+    # predicates must each lie in one component
+    pred_comp: list[int] = []
+    for pv in pred_vars:
+        cs = {comp_of[v] for v in pv}
+        if len(cs) > 1:
+            out.reason = "a state predicate reads variables of two components"
+            return out
+        pred_comp.append(cs.pop() if cs else -1)
+    init = {v.name: v.init for v in spec.variables}
+    reps: list[list[dict[str, Any]]] = []   # component -> representative states (its variables)
+    rows: list[np.ndarray] = []             # component -> distinct projected predicate rows
+    for ci, comp in enumerate(comps):
+        anc: set[int] = set()
+        for v in comp:
+            anc |= {comp_of[u] for u in nx.ancestors(dg, v)}
+        anc.discard(ci)
+        free: dict[str, list[Any]] = {}
+        others = [v for v in vars_ if v not in comp]
+        alts = list(itertools.product(*[reps[a] for a in sorted(anc)])) or [()]
+        for v in others:
+            free[v] = []
+        for combo in alts:
+            merged = {k: val for part in combo for k, val in part.items()}
+            for v in others:
+                free[v].append(merged.get(v, init[v]))
+        g = _explore(ab, props, max_states, caps, 1_000_000, False, free=free if others else None)
+        if g.truncated:
+            out.reason = f"component {comp} has more than {max_states} states"
+            return out
+        out.component_states.append(g.n_states)
+        cols = [j for j, c in enumerate(pred_comp) if c == ci]
+        st = {v: np.array([g.decode(v, int(c)) for c in g.codes[:, j]]) for j, v in enumerate(vars_)}
+        bits = eng.sigma_bits(st, g.n_states)[:, cols]
+        vcols = [vars_.index(v) for v in comp if spec.variable_by_name[v].kind == "value"]
+        key = np.concatenate([bits.astype(np.int64), g.codes[:, vcols]], axis=1)
+        _u, first = np.unique(key, axis=0, return_index=True)
+        first = np.sort(first)
+        rows.append(bits[first])
+        rep_at = np.arange(g.n_states) if set(comp) & value_deps else first
+        reps.append([{v: st[v][i].item() for v in comp} for i in rep_at])
+    sizes = [len(r) for r in rows]
+    total = int(np.prod(sizes)) if sizes else 1
+    out.product_sigmas = total
+    if total > max_product:
+        out.reason = f"{total} product sigmas (more than {max_product})"
+        return out
+    # constant predicates (no variables): from the reset state
+    st0 = {v: np.array([init[v]]) for v in vars_}
+    b0 = eng.sigma_bits(st0, 1)[0]
+    plain = [pid for pid, _t in eng.props if pid not in resp and not pid.endswith("/trigger")]
+    term = dict(eng.props)
+    violable = {pid: False for pid in plain}
+    sat = {pid: False for pid in plain}
+    idx = np.array(list(itertools.product(*[range(s) for s in sizes])), dtype=np.int64).reshape(total, len(sizes))
+    chunk = max(1, 100_000 // max(eng.K, 1))
+    for c0 in range(0, total, chunk):
+        ii = idx[c0:c0 + chunk]
+        bits = np.tile(b0, (len(ii), 1))
+        for ci in range(len(comps)):
+            cols = [j for j, c in enumerate(pred_comp) if c == ci]
+            if cols:
+                bits[:, cols] = rows[ci][ii[:, ci]]
+        memo = eng.evaluate(bits)
+        for pid in plain:
+            tv: np.ndarray = memo[term[pid]]
+            violable[pid] |= bool((~tv).any())
+            sat[pid] |= bool(tv.any())
+    kinds = {p.id: p.kind for p in spec.properties}
+    for pid in plain:
+        k = kinds.get(pid, "invariant")
+        if k == "invariant":
+            out.result[pid] = "open" if violable[pid] else "holds"
+        elif k == "reachable":
+            out.result[pid] = "open" if sat[pid] else "holds"
+    return out
