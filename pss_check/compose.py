@@ -111,20 +111,20 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
             merged = {k: val for part in combo for k, val in part.items()}
             for v in others:
                 free[v].append(merged.get(v, init[v]))
-        g = _explore(ab, props, max_states, caps, 1_000_000, False, free=free if others else None)
-        if g.truncated:
+        cg = _explore(ab, props, max_states, caps, 1_000_000, False, free=free if others else None)
+        if cg.truncated:
             out.reason = f"component {comp} has more than {max_states} states"
             return out
-        out.component_states.append(g.n_states)
+        out.component_states.append(cg.n_states)
         cols = [j for j, c in enumerate(pred_comp) if c == ci]
-        st = {v: np.array([g.decode(v, int(c)) for c in g.codes[:, j]]) for j, v in enumerate(vars_)}
-        bits = eng.sigma_bits(st, g.n_states)[:, cols]
+        st = {v: np.array([cg.decode(v, int(c)) for c in cg.codes[:, j]]) for j, v in enumerate(vars_)}
+        bits = eng.sigma_bits(st, cg.n_states)[:, cols]
         vcols = [vars_.index(v) for v in comp if spec.variable_by_name[v].kind == "value"]
-        key = np.concatenate([bits.astype(np.int64), g.codes[:, vcols]], axis=1)
+        key = np.concatenate([bits.astype(np.int64), cg.codes[:, vcols]], axis=1)
         _u, first = np.unique(key, axis=0, return_index=True)
         first = np.sort(first)
         rows.append(bits[first])
-        rep_at = np.arange(g.n_states) if set(comp) & value_deps else first
+        rep_at = np.arange(cg.n_states) if set(comp) & value_deps else first
         reps.append([{v: st[v][i].item() for v in comp} for i in rep_at])
     sizes = [len(r) for r in rows]
     total = int(np.prod(sizes)) if sizes else 1
