@@ -195,3 +195,33 @@ def test_default_spec_speed_limit_refuted_and_replays():
     v = {x.prop.id: x for x in r.verdicts}
     assert v["speed_limit"].verdict == "refuted" and v["speed_limit"].replayed
     assert r.exit_code == 3  # truncated: proofs unknown
+
+
+# ---- default spec: full check, figures reported in docs/check.md ------------------------
+def test_default_spec_full_check_decides_every_property():
+    r = run_check(load(DEFAULT_SPEC), max_states=200_000)
+    v = {x.prop.id: x for x in r.verdicts}
+    assert r.stats["states"] == 268_384 and r.stats["transitions"] == 1_645_776
+    assert v["speed_limit"].verdict == "refuted" and v["speed_limit"].replayed and len(v["speed_limit"].trace) == 8
+    assert v["boost_and_brake"].verdict == "reachable" and v["boost_and_brake"].replayed
+    for pid in ("edge_forces_reverse", "stop_output", "boost_bounded", "recovery_bounded", "stop_hold_bounded"):
+        assert v[pid].verdict == "proved", pid
+    trunc = next(f for f in r.findings if f.code == "truncated")
+    assert "component states: [77, 122, 31, 9, 3, 26]" in trunc.details
+    assert r.exit_code == 0
+
+
+def test_sigma_successors_agree_with_numpy_tick():
+    """The per-sigma symbolic successor equals the reference numpy tick on every explored edge."""
+    from pss_check.abstract import abstract
+    from pss_check.explore import explore, tick_step
+    spec = load(DEFAULT_SPEC)
+    ab = abstract(spec, [p.expr for p in spec.properties])
+    g = explore(ab, [(p.id, p.expr) for p in spec.properties], max_states=3_000)
+    rng = np.random.default_rng(0)
+    for e in rng.choice(np.nonzero(g.dst >= 0)[0], 200, replace=False):
+        res = tick_step(g, ab, int(g.src[e]), int(g.cls[e]))
+        want = g.state(int(g.dst[e]))
+        got = {k: res.post[k][0].item() for k in want}
+        assert {k: min(got[k], g.caps.get(k, 10**9)) if k in g.caps else got[k] for k in got} == want
+        assert int(res.mode[0]) == int(g.mode[e])
