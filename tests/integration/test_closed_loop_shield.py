@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 
 pytest.importorskip("rsplan", reason="the expert planner needs rsplan")
 
-import pss_spec  # noqa: E402
-from sim import OUTCOMES, BatchWorld, ExpertPolicy, ShieldAdapter, load_lot, protocol, run_batch  # noqa: E402
-from sim.vehicle import VehicleParams  # noqa: E402
+import pss_spec
+from sim import OUTCOMES, BatchWorld, ExpertPolicy, ShieldAdapter, load_lot, protocol, run_batch
+from sim.vehicle import VehicleParams
 
 LOT = load_lot()
 ATTEMPTS = protocol(LOT, rounds=1)
