@@ -2,7 +2,7 @@
 
 generated: edit the spec, not this file
 source:    pss_spec/specs/pss.yaml
-sha256:    0a3d5fed91a530cf277a3d6d4fce27c81a7c58be2b3b21a7a61159c9a5b5c31f
+sha256:    5c7942bce2d754544c11b5a15a6171803537dc956dc63f9bd9165b14876eb21f
 generator: pss_codegen 0.1.0
 
 Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
@@ -43,7 +43,7 @@ __all__ = [
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
 SPEC_FILE = "pss_spec/specs/pss.yaml"
-SPEC_SHA256 = "0a3d5fed91a530cf277a3d6d4fce27c81a7c58be2b3b21a7a61159c9a5b5c31f"
+SPEC_SHA256 = "5c7942bce2d754544c11b5a15a6171803537dc956dc63f9bd9165b14876eb21f"
 GENERATOR = "pss_codegen 0.1.0"
 TICK_S = 0.1
 

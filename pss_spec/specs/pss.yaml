@@ -238,8 +238,8 @@ properties:
     expr: mode == z5 implies (reverse and brake == P_edge and throttle == 0)
   - id: stop_output
     kind: invariant
-    description: The terminal stop brakes with P_stop and no throttle
-    expr: mode == z4 implies (throttle == 0 and brake == P_stop)
+    description: The terminal stop brakes with P_stop, no throttle, in reverse
+    expr: mode == z4 implies (throttle == 0 and brake == P_stop and reverse)
   - id: boost_bounded
     kind: invariant
     description: Boost bounded by T_boost (released - 11 ticks)
@@ -257,3 +257,26 @@ properties:
     description: The boost release tick sends throttle alpha_boost together with the policy's brake
     expr: mode == z3 and throttle == alpha_boost and brake > eps_f
     expect: reachable
+  - id: edge_leads_to_recovery
+    kind: response
+    description: Once the boundary guard brakes (z5), forced recovery (z6) follows within T_edge (4) ticks
+    trigger: mode == z5
+    expr: mode == z6
+    within: 4 ticks
+  - id: recovery_returns_nominal
+    kind: response
+    description: After z6 is entered, nominal inference (z1) holds again within T_recover + 2 (27) ticks
+    trigger: mode == z6 and not pre(forced_reverse)
+    expr: mode == z1
+    within: 27 ticks
+    expect: refuted
+  - id: stop_and_recovery
+    kind: reachable
+    description: The stop latch (z4's) and the recovery latch (z6's) active together
+    expr: stop_intent and forced_reverse
+    expect: reachable
+  - id: stop_latch_held
+    kind: invariant
+    description: The stop latch is released only after the full hold of T_stop + 1 ticks
+    expr: pre(stop_intent) and not stop_intent implies pre(wait_step) >= T_stop
+    expect: refuted
