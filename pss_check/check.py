@@ -174,6 +174,7 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
         _liveness(g, ab, findings)
     timings["liveness"] = time.perf_counter() - t
     t = time.perf_counter()
+    t_resp = 0.0
     if "properties" in only:
         for p in spec.properties:
             v = check_property(g, ab, p)
@@ -184,6 +185,17 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
                             f"components' state-predicate valuations x all {len(ab.classes)} input classes "
                             f"(components {comp.components}, {comp.component_states} states)",
                             tags=["compositional"])
+            if v.verdict == "unknown" and p.kind == "response" and comp is not None and ab.complete \
+                    and not g.omega_unsound:
+                from .compose import response_check
+                t3 = time.perf_counter()
+                v2 = response_check(ab, comp, p, g.caps, max_states=max_states,
+                                    min_len=int(g.depth.max()) - 1)
+                t_resp += time.perf_counter() - t3
+                if v2 is not None:
+                    v = v2
+                else:
+                    v.detail += "; compositional: " + "; ".join(comp.response_log.get(p.id, []))
             verdicts.append(v)
             if v.verdict == "unknown":
                 unknown = True
@@ -196,7 +208,9 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
             findings.append(Finding(sev if v.verdict != "unknown" else "warning", "property", msg, p.loc, det,
                                     {"id": p.id, "verdict": v.verdict, "expect": p.expect,
                                      "ticks": len(v.trace), "tags": v.tags}))
-    timings["properties"] = time.perf_counter() - t
+    timings["properties"] = time.perf_counter() - t - t_resp
+    if t_resp:
+        timings["compositional response"] = t_resp
     findings.sort(key=Finding.sort_key)
     return Result(spec, findings, verdicts, stats, timings, unknown)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ast
 import itertools
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,9 +27,10 @@ import numpy as np
 
 from .abstract import Abstraction
 from .explore import _explore
+from .props import Verdict, response_search
 from .sigma import SigmaEngine
 
-__all__ = ["Compositional", "compositional"]
+__all__ = ["Compositional", "compositional", "response_check"]
 
 
 @dataclass
@@ -39,6 +41,10 @@ class Compositional:
     #: property id -> "holds" (invariant true / reachable false on every product sigma) or "open"
     result: dict[str, str] = field(default_factory=dict)
     reason: str = ""
+    #: response id -> what the cone explorations of :func:`response_check` did (for the report)
+    response_log: dict[str, list[str]] = field(default_factory=dict)
+    #: internal: the decomposition, reused by :func:`response_check`
+    ctx: dict[str, Any] = field(default_factory=dict, repr=False)
 
 
 def _names(key: str, var_names: set[str]) -> set[str]:
@@ -126,6 +132,8 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
         rows.append(bits[first])
         rep_at = np.arange(cg.n_states) if set(comp) & value_deps else first
         reps.append([{v: st[v][i].item() for v in comp} for i in rep_at])
+    out.ctx = {"comps": comps, "comp_of": comp_of, "dg": dg, "reps": reps, "init": init, "eng": eng,
+               "vars": vars_, "pred_vars": pred_vars}
     sizes = [len(r) for r in rows]
     total = int(np.prod(sizes)) if sizes else 1
     out.product_sigmas = total
@@ -161,3 +169,132 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
         elif k == "reachable":
             out.result[pid] = "open" if sat[pid] else "holds"
     return out
+
+
+def _term_vars(eng: SigmaEngine, t: int, vset: set[str]) -> set[str]:
+    nodes = eng.terms.nodes
+    stack, seen, out = [t], set(), set()
+    while stack:
+        x = stack.pop()
+        if x in seen or x <= 1:
+            continue
+        seen.add(x)
+        n = nodes[x]
+        if n[0] == "s":
+            out |= _names(str(n[1]), vset)
+        elif n[0] in ("not", "and"):
+            stack.extend(int(c) for c in n[1:])
+    return out
+
+
+def response_check(ab: Abstraction, comp: Compositional, p: Any, caps: dict[str, int],
+                   max_states: int = 200_000, max_alts: int = 4_096, min_len: int = 0) -> Verdict | None:
+    """Bounded response without the exact product: explore a *cone* jointly and exactly — the
+    last k of the components that the trigger / expr read (topological order, k = 1, 2, ...)
+    — with every other component they read, and every upstream component, **free** (each tick
+    any representative of its own over-approximating exploration: every predicate valuation it
+    can reach). That graph over-approximates the projection of the real system, so:
+
+    * no violation on it x the response monitor: **proved** (tag ``compositional``);
+    * its shortest violation (BFS on graph x monitor) is a lower bound on the real shortest
+      one; if its input classes, replayed through the interpreter from reset, violate the
+      property, that is a real counterexample and a shortest one (tag ``cone-shortest``);
+    * else the cone grows; ``None`` (undecided) when it is the whole state or too large.
+
+    The first cone leaves out the *source* components (no upstream component: they depend on
+    the inputs only), since free they cost precision only through their own timing.
+
+    ``min_len``: the exact search found no violation of up to this many ticks, so a shorter
+    violation on the cone is spurious and is not replayed.
+    """
+    ctx = comp.ctx
+    if not ctx:
+        return None
+    comps: list[list[str]] = ctx["comps"]
+    comp_of: dict[str, int] = ctx["comp_of"]
+    dg: nx.DiGraph = ctx["dg"]
+    reps: list[list[dict[str, Any]]] = ctx["reps"]
+    init: dict[str, Any] = ctx["init"]
+    eng: SigmaEngine = ctx["eng"]
+    vars_: list[str] = ctx["vars"]
+    vset = set(vars_)
+    term = dict(eng.props)
+    read = _term_vars(eng, term[p.id], vset) | _term_vars(eng, term[p.id + "/trigger"], vset)
+    cand = sorted({comp_of[v] for v in read})
+    log = comp.response_log.setdefault(p.id, [])
+    own = [(p.id, p.expr), (p.id + "/trigger", p.trigger)]
+    oeng = SigmaEngine(ab, own, {p.id})
+    opred = [_names(k, vset) for k in oeng.pred_keys]
+
+    def ancestors(cs: list[int]) -> set[int]:
+        out: set[int] = set()
+        for c in cs:
+            for v in comps[c]:
+                out |= {comp_of[u] for u in nx.ancestors(dg, v)}
+        return out - set(cs)
+
+    def own_reps(c: int) -> list[dict[str, Any]]:
+        """reps of component c, one per valuation of *this property's tick* predicates over c
+        (the full decomposition's reps distinguish every property's predicates)."""
+        cols = [j for j, pv in enumerate(opred) if pv and pv <= set(comps[c])]
+        vals = [v for v in comps[c] if spec.variable_by_name[v].kind == "value"]
+        if not reps[c]:
+            return []
+        st = {v: np.array([r.get(v, init[v]) for r in reps[c]]) if v in comps[c]
+              else np.array([init[v]] * len(reps[c])) for v in vars_}
+        bits = oeng.sigma_bits(st, len(reps[c]))[:, cols]
+        key = np.concatenate([bits.astype(float), np.stack([st[v] for v in vals], axis=1).astype(float)], axis=1) \
+            if vals else bits.astype(float)
+        _u, first = np.unique(key, axis=0, return_index=True)
+        return [reps[c][i] for i in sorted(first.tolist())]
+
+    spec = ab.spec
+    # the first cone: the components read that have an upstream component (sources, whose
+    # behaviour depends on the inputs only, start free); then growing suffixes
+    sources = [c for c in cand if not ancestors([c])]
+    j0 = [c for c in cand if c not in sources] or cand[-1:]
+    tries = [j0] + [cand[-k:] for k in range(len(j0) + 1, len(cand) + 1) if set(cand[-k:]) > set(j0)]
+    oreps: dict[int, list[dict[str, Any]]] = {}
+    for joint in tries:
+        if len(joint) == len(comps):
+            log.append("cone = the whole state: left to the exact search")
+            return None
+        jv = {v for c in joint for v in comps[c]}
+        free_c = sorted((ancestors(joint) | set(cand)) - set(joint))
+        for c in free_c:
+            if c not in oreps:
+                oreps[c] = own_reps(c)
+        n_alt = int(np.prod([len(oreps[c]) for c in free_c])) if free_c else 1
+        if n_alt > max_alts:
+            log.append(f"cone {[comps[c] for c in joint]}: {n_alt} free alternatives (> {max_alts})")
+            continue
+        alts = list(itertools.product(*[oreps[c] for c in free_c])) or [()]
+        others = [v for v in vars_ if v not in jv]
+        free: dict[str, list[Any]] = {v: [] for v in others}
+        for combo in alts:
+            merged = {kk: val for part in combo for kk, val in part.items()}
+            for v in others:
+                free[v].append(merged.get(v, init[v]))
+        t0 = time.perf_counter()
+        cg = _explore(ab, own, max_states, caps, 1_000_000, False, free=free if others else None)
+        desc = f"cone {[comps[c] for c in joint]} ({cg.n_states} states, {n_alt} free alternatives)"
+        t1 = time.perf_counter()
+        if cg.truncated:
+            log.append(desc + ": truncated")
+            return None
+        if cg.omega_unsound:
+            log.append(desc + ": saturation unsound")
+            continue
+        rv = response_search(cg, ab, p, min_len=min_len)
+        log.append(f"{desc}: explored in {t1 - t0:.2f} s, searched in {time.perf_counter() - t1:.2f} s")
+        if rv.verdict == "proved":
+            log.append(desc + ": no violation -> proved")
+            return Verdict(p, "proved", detail=f"compositional proof: no violation on the {desc} "
+                           f"x the response monitor (within {p.within} ticks)", tags=["compositional", *rv.tags])
+        if rv.verdict == "refuted" and rv.replayed:
+            log.append(desc + f": shortest violation {len(rv.trace)} ticks, replays -> refuted")
+            return Verdict(p, "refuted", rv.trace, f"shortest counterexample: {len(rv.trace)} ticks (the shortest "
+                           f"violation on the over-approximating {desc} is a lower bound, and its inputs "
+                           "replayed from reset violate the property)", ["cone-shortest", *rv.tags], True)
+        log.append(desc + ": violation does not replay (over-approximation)")
+    return None

@@ -27,7 +27,7 @@ from .abstract import Abstraction
 from .explore import Graph, monotone_counters
 from .vec import VecEval
 
-__all__ = ["Tick", "Verdict", "check_property", "replay"]
+__all__ = ["Tick", "Verdict", "check_property", "replay", "response_search"]
 
 
 @dataclass
@@ -128,7 +128,7 @@ def check_property(g: Graph, ab: Abstraction, p: Property) -> Verdict:
         node = int(reps[k])
         steps = [*g.path(node), (node, int(first[hit[k]]))]
         return _confirm(g, ab, p, steps, "refuted" if p.kind == "invariant" else "reachable")
-    return _response(g, ab, p)
+    return response_search(g, ab, p)
 
 
 def _confirm(g: Graph, ab: Abstraction, p: Property, steps: list[tuple[int, int]], verdict: str) -> Verdict:
@@ -170,10 +170,15 @@ def _response_violated(spec: Spec, p: Property, trace: list[Tick]) -> bool:
     return False
 
 
-def _response(g: Graph, ab: Abstraction, p: Property) -> Verdict:
+def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = 64, min_len: int = 0) -> Verdict:
     """BFS over graph x monitor. Monitor value r: 0 = nothing pending, 1..N = ticks left for the
     oldest pending obligation. An edge (a class group) may carry several (trigger, expr)
-    combinations (its classes differ only in property features): each is a monitor move."""
+    combinations (its classes differ only in property features): each is a monitor move.
+    At the first BFS level with a violation, up to ``candidates`` violating moves are replayed
+    from reset through the interpreter; the first that reproduces is returned (on the exact
+    graph the first one does, unless a saturated counter is involved; on an over-approximating
+    graph from :mod:`pss_check.compose`, some may not). A violation of at most ``min_len`` ticks
+    is known to be spurious (the exact search excluded it) and is not replayed."""
     combo = g.combo_cls[p.id]  # group x 4
     N = p.within
     n = g.n_states
@@ -186,8 +191,10 @@ def _response(g: Graph, ab: Abstraction, p: Property) -> Verdict:
     pcls = np.full(n * M, -1, dtype=np.int64)
     seen[0] = 0
     frontier = np.array([0], dtype=np.int64)
-    viol: tuple[int, int, int] | None = None  # (edge, class, from product node)
-    while len(frontier) and viol is None:
+    viols: list[tuple[int, int, int]] = []  # (edge, class, from product node)
+    level = 0
+    while len(frontier) and not viols:
+        level += 1
         s = frontier // M
         r = frontier % M
         cnt = starts[s + 1] - starts[s]
@@ -204,18 +211,16 @@ def _response(g: Graph, ab: Abstraction, p: Property) -> Verdict:
                 continue
             bad = has & (not ex) & ((rr == 1) | ((rr == 0) & bool(tr) & (N == 0)))
             if bad.any():
-                i = int(np.argmax(bad))
-                viol = (int(eidx[i]), int(cc[i, k]), int(frontier[rep[i]]))
-                break
+                for i in np.nonzero(bad)[0][: max(0, candidates - len(viols))].tolist():
+                    viols.append((int(eidx[i]), int(cc[i, k]), int(frontier[rep[i]])))
+                continue
             nr = np.zeros(len(rr), dtype=np.int64) if ex else np.where(rr > 0, rr - 1, N if tr else 0)
             keep = has & ok_e[eidx]
             nxt_l.append(g.dst[eidx[keep]].astype(np.int64) * M + nr[keep])
             src_l.append(frontier[rep[keep]])
             e_l.append(eidx[keep])
             c_l.append(cc[keep, k])
-        if viol is not None:
-            break
-        if not nxt_l:
+        if viols or not nxt_l:
             break
         nxt = np.concatenate(nxt_l)
         src_p = np.concatenate(src_l)
@@ -227,17 +232,25 @@ def _response(g: Graph, ab: Abstraction, p: Property) -> Verdict:
         pedge[u[new]] = ed[fi[new]]
         pcls[u[new]] = cl[fi[new]]
         frontier = u[new]
-    if viol is None:
+    if not viols:
         if g.truncated or not ab.complete:
             return Verdict(p, "unknown", detail="exploration truncated: no violation in the explored part",
                            tags=_global_tags(g))
         return Verdict(p, "proved", detail=f"exhaustive over the graph x monitor (within {N} ticks)",
                        tags=_global_tags(g))
-    e0, c0, node = viol
-    steps: list[tuple[int, int]] = [(int(g.src[e0]), c0)]
-    while node != 0:
-        e = int(pedge[node])
-        steps.append((int(g.src[e]), int(pcls[node])))
-        node = int(seen[node])
-    steps.reverse()
-    return _confirm(g, ab, p, steps, "refuted")
+    if level <= min_len:
+        return Verdict(p, "unknown", detail=f"a violation of {level} ticks on an over-approximation, excluded by "
+                       "the exact search", tags=_global_tags(g))
+    last: Verdict | None = None
+    for e0, c0, node in viols:
+        steps: list[tuple[int, int]] = [(int(g.src[e0]), c0)]
+        while node != 0:
+            e = int(pedge[node])
+            steps.append((int(g.src[e]), int(pcls[node])))
+            node = int(seen[node])
+        steps.reverse()
+        last = _confirm(g, ab, p, steps, "refuted")
+        if last.replayed:
+            return last
+    assert last is not None
+    return last
