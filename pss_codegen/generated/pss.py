@@ -2,7 +2,7 @@
 
 generated: edit the spec, not this file
 source:    pss_spec/specs/pss.yaml
-sha256:    5c7942bce2d754544c11b5a15a6171803537dc956dc63f9bd9165b14876eb21f
+sha256:    d1d8b86dc5d789026a38332b99f36fc33078564d9035c467e4fc1a77c0130e4e
 generator: pss_codegen 0.1.0
 
 Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
@@ -43,7 +43,7 @@ __all__ = [
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
 SPEC_FILE = "pss_spec/specs/pss.yaml"
-SPEC_SHA256 = "5c7942bce2d754544c11b5a15a6171803537dc956dc63f9bd9165b14876eb21f"
+SPEC_SHA256 = "d1d8b86dc5d789026a38332b99f36fc33078564d9035c467e4fc1a77c0130e4e"
 GENERATOR = "pss_codegen 0.1.0"
 TICK_S = 0.1
 

@@ -270,6 +270,12 @@ properties:
     expr: mode == z1
     within: 27 ticks
     expect: refuted
+  - id: recovery_ends
+    kind: response
+    description: "Each forced recovery ends within T_recover (25) ticks of its start, i.e. lasts at most T_recover + 1 ticks (the provable form of recovery_returns_nominal: the inputs alone can keep the mode off z1)"
+    trigger: mode == z6 and not pre(forced_reverse)
+    expr: not forced_reverse
+    within: 25 ticks
   - id: stop_and_recovery
     kind: reachable
     description: The stop latch (z4's) and the recovery latch (z6's) active together
