@@ -19,6 +19,8 @@ assigned a value computed from a continuous input (its domain would not be finit
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -444,7 +446,14 @@ class Abstraction:
     complete: bool
     over_approx: list[str]
     components: list[list[str]]
+    #: classes z3 found (under the over-approximation) but with no float representative:
+    #: they may be real, so the checker reports ``unknown`` (one line each, with the reason)
     problems: list[str]
+    #: component feature valuations found under the [-1, 1] sin/cos over-approximation and
+    #: proved empty under the tighter encoding (solver.trig_ties): spurious, not classes
+    excluded: list[str] = field(default_factory=list)
+    #: how each class whose first z3 model failed the float re-check got its representative
+    repaired: list[str] = field(default_factory=list)
 
     def input_arrays(self) -> dict[str, np.ndarray]:
         return {i.name: np.array([c.inputs[i.name] for c in self.classes],
@@ -481,13 +490,13 @@ def _term_z3(sym: SymTick, t: int, tr: solver.Z3Expr, memo: dict[int, Any]) -> A
         return memo[t]
     n = sym.terms.nodes[t]
     if n[0] == "c":
-        r = solver.term_bool(n[1])
+        r = solver.term_bool(n[1], tr.ctx)
     elif n[0] == "a":
         r = tr.visit(sym.atoms[n[1]])
     elif n[0] == "not":
         r = solver.neg(_term_z3(sym, n[1], tr, memo))
     else:
-        r = solver.conj([_term_z3(sym, n[1], tr, memo), _term_z3(sym, n[2], tr, memo)])
+        r = solver.conj([_term_z3(sym, n[1], tr, memo), _term_z3(sym, n[2], tr, memo)], tr.ctx)
     memo[t] = r
     return r
 
@@ -560,10 +569,12 @@ def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.ti
     complete = True
     over: list[str] = []
     problems: list[str] = []
+    excluded: list[str] = []
+    repaired: list[str] = []
     components: list[list[str]] = []
     for root in sorted(groups):
         fis = groups[root]
-        tr = solver.Z3Expr(spec)
+        tr = solver.Z3Expr(spec, ctx=solver.new_context())  # fresh: same models in every run
         memo: dict[int, Any] = {}
         fz = [_term_z3(sym, feats[i], tr, memo) for i in fis]
         over += tr.over_approx
@@ -572,29 +583,19 @@ def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.ti
         cnames = sorted({n for i in fis for n in f_inputs[i]})
         components.append(cnames)
         rows: list[tuple[dict[int, bool], dict[str, Any]]] = []
+        search = _RepSearch(spec, sym, feats, fis, fz, tr, cnames, timeout_ms)
         for vals, model in found:
-            rep = {n: model.get(n, _default(spec, n)) for n in cnames}
-            rep = _fix_types(spec, rep)
             want = dict(zip(fis, vals, strict=True))
-            if not _matches(sym, feats, want, rep, spec):
-                cons = list(tr.side) + [solver.strict_margin(z if v else solver.neg(z), 1e-6)
-                                        for z, v in zip(fz, vals, strict=True)]
-                r, model2 = solver.model_for(cons, tr.symbols, timeout_ms)
-                rep2 = _fix_types(spec, {n: model2.get(n, _default(spec, n)) for n in cnames})
-                if not (r == solver.SAT and _matches(sym, feats, want, rep2, spec)):
-                    # tighten only the features the float evaluation got wrong
-                    bad = _mismatched(sym, feats, want, rep, spec)
-                    cons = list(tr.side) + [
-                        solver.strict_margin(z if v else solver.neg(z), 1e-6) if i in bad
-                        else (z if v else solver.neg(z)) for i, z, v in zip(fis, fz, vals, strict=True)]
-                    r, model2 = solver.model_for(cons, tr.symbols, timeout_ms)
-                    rep2 = _fix_types(spec, {n: model2.get(n, _default(spec, n)) for n in cnames})
-                if r == solver.SAT and _matches(sym, feats, want, rep2, spec):
-                    rep = rep2
-                else:
-                    problems.append("no float representative for the class "
-                                    + ", ".join(f"{term_text(sym, feats[i])}={v}" for i, v in want.items()))
-                    continue
+            status, rep, how = search.find(vals, model)
+            text = ", ".join(f"{term_text(sym, feats[i])}={v}" for i, v in want.items())
+            if status == "empty":
+                excluded.append(f"{text} ({how})")
+                continue
+            if status != "ok":
+                problems.append(f"no float representative for the class {text} ({how})")
+                continue
+            if how != "model":
+                repaired.append(how)
             rows.append((want, rep))
         comp_classes.append(rows)
     classes: list[InputClass] = []
@@ -605,7 +606,138 @@ def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.ti
         full = {i.name: iv.get(i.name, _default(spec, i.name)) for i in spec.inputs}
         classes.append(InputClass(k, tuple(fv.get(i, False) for i in range(len(feats))), full))
     return Abstraction(spec, sym, feats, [term_text(sym, f) for f in feats], classes, complete, over,
-                       components, problems)
+                       components, problems, excluded, repaired)
+
+
+#: Angles (degrees) tried for a sin/cos argument, in order, before asking nlsat for one.
+ANGLE_GRID: tuple[float, ...] = (0.0, 90.0, 180.0, -90.0, 45.0, 135.0, -45.0, -135.0,
+                                 30.0, 60.0, 120.0, 150.0, -30.0, -60.0, -120.0, -150.0)
+#: Margins (strict_margin's eps) tried when re-solving a class for a robust representative.
+MARGINS: tuple[float, ...] = (1e-6, 1e-4, 1e-9)
+#: Fixed z3 seeds of the bounded restarts (the first is solver.SEED).
+SEEDS: tuple[int, ...] = (0, 1, 2, 3)
+#: At most this many angle combinations when several sin/cos arguments occur.
+MAX_ANGLE_COMBOS = 64
+
+
+@dataclass
+class _RepSearch:
+    """Find a float representative for one feature valuation of one input component.
+
+    Order (every step deterministic, each stops at the first candidate whose float feature
+    values equal the valuation): the enumeration's model; re-solves with a margin on every
+    feature / on the mismatched ones; if sin/cos occur, the tighter encoding
+    (:func:`solver.trig_ties`) with each trig argument fixed to a grid angle (the trig values
+    become the float constants the evaluator computes, the rest is linear or nlsat-exact),
+    then the tighter encoding alone: ``unsat`` proves the valuation empty (status ``empty``);
+    ``sat`` gives (sin, cos) on the unit circle, whose angle (atan2, +-360) is fixed next;
+    finally restarts with other seeds and margins. Otherwise ``unrealised`` (with a reason).
+    """
+
+    spec: Spec
+    sym: SymTick
+    feats: list[int]
+    fis: list[int]
+    fz: list[Any]
+    tr: solver.Z3Expr
+    cnames: list[str]
+    timeout_ms: int
+
+    def rep_of(self, model: Mapping[str, Any]) -> dict[str, Any]:
+        return _fix_types(self.spec, {n: model.get(n, _default(self.spec, n)) for n in self.cnames})
+
+    def ok(self, want: dict[int, bool], rep: dict[str, Any]) -> bool:
+        return _matches(self.sym, self.feats, want, rep, self.spec)
+
+    def cons(self, vals: tuple[bool, ...], eps: float | None, only: set[int] | None = None) -> list[Any]:
+        out = []
+        for i, z, v in zip(self.fis, self.fz, vals, strict=True):
+            lit = z if v else solver.neg(z)
+            out.append(solver.strict_margin(lit, eps) if eps is not None and (only is None or i in only) else lit)
+        return out
+
+    def solve(self, cons: list[Any], seed: int = solver.SEED) -> tuple[str, dict[str, Any]]:
+        syms = {**self.tr.symbols, **solver.trig_symbols(self.tr.trig)}
+        return solver.model_for(list(self.tr.side) + cons, syms, self.timeout_ms, seed)
+
+    def find(self, vals: tuple[bool, ...], model: Mapping[str, Any]) -> tuple[str, dict[str, Any], str]:
+        """(``ok``, representative, how) | (``empty``, {}, why) | (``unrealised``, {}, why)."""
+        want = dict(zip(self.fis, vals, strict=True))
+        rep = self.rep_of(model)
+        if self.ok(want, rep):
+            return "ok", rep, "model"
+        bad = _mismatched(self.sym, self.feats, want, rep, self.spec)
+        for eps, only in ((1e-6, None), (1e-6, bad)):
+            r, m = self.solve(self.cons(vals, eps, only))
+            if r == solver.SAT and self.ok(want, self.rep_of(m)):
+                return "ok", self.rep_of(m), f"margin {eps:g}"
+        trig = self.tr.trig
+        ties = solver.trig_ties(trig) if trig else []
+        keys = solver.trig_args(trig)
+        if trig:
+            found = self.fixed_angles(vals, want, ties, keys, self.grid(len(keys)), "grid")
+            if found is not None:
+                return found
+            r, m = self.solve(ties + self.cons(vals, None))
+            if r == solver.UNSAT:
+                return "empty", {}, "unsat with sin^2 + cos^2 = 1"
+            if r == solver.SAT:
+                rep = self.rep_of(m)
+                if self.ok(want, rep):
+                    return "ok", rep, "sin^2 + cos^2 = 1"
+                angles = self.model_angles(m)
+                if angles is not None:
+                    found = self.fixed_angles(vals, want, ties, keys, angles, "nlsat angle")
+                    if found is not None:
+                        return found
+        last = "z3 found the class, but no candidate passed the float re-check"
+        for seed in SEEDS[1:]:
+            for eps in MARGINS:
+                r, m = self.solve(ties + self.cons(vals, eps), seed)
+                if r == solver.UNKNOWN:
+                    last = "z3 answered unknown"
+                if r != solver.SAT:
+                    continue
+                rep = self.rep_of(m)
+                if self.ok(want, rep):
+                    return "ok", rep, f"restart seed {seed}, margin {eps:g}"
+                angles = self.model_angles(m) if trig else None
+                if angles is not None:
+                    found = self.fixed_angles(vals, want, ties, keys, angles, f"seed {seed} angle")
+                    if found is not None:
+                        return found
+        return "unrealised", {}, last
+
+    def grid(self, k: int) -> list[tuple[float, ...]]:
+        if k == 0:
+            return []
+        per = ANGLE_GRID
+        while len(per) ** k > MAX_ANGLE_COMBOS and len(per) > 1:
+            per = per[: max(1, len(per) // 2)]
+        return list(itertools.islice(itertools.product(per, repeat=k), MAX_ANGLE_COMBOS))
+
+    def model_angles(self, m: Mapping[str, Any]) -> list[tuple[float, ...]] | None:
+        """The angle(s) of a model's (sin, cos) values, each also +-360 (argument ranges)."""
+        tv = solver.trig_values(self.tr.trig, m)
+        per: list[list[float]] = []
+        for key in solver.trig_args(self.tr.trig):
+            sc = tv.get(key, {})
+            a = math.degrees(math.atan2(sc.get("sin", 0.0), sc.get("cos", 1.0)))
+            per.append([a, a + 360.0, a - 360.0])
+        return list(itertools.islice(itertools.product(*per), MAX_ANGLE_COMBOS)) if per else None
+
+    def fixed_angles(self, vals: tuple[bool, ...], want: dict[int, bool], ties: list[Any], keys: list[str],
+                     combos: list[tuple[float, ...]], label: str) -> tuple[str, dict[str, Any], str] | None:
+        for eps in MARGINS:
+            for angles in combos:
+                fix = [c for k, a in zip(keys, angles, strict=True) for c in solver.trig_fix(self.tr.trig, k, a)]
+                # no ties: the fixed float sin/cos need not satisfy s^2 + c^2 = 1 in rationals
+                r, m = self.solve(fix + self.cons(vals, eps))
+                if r == solver.SAT:
+                    rep = self.rep_of(m)
+                    if self.ok(want, rep):
+                        return "ok", rep, f"{label} {', '.join(f'{a:g}' for a in angles)} deg, margin {eps:g}"
+        return None
 
 
 def _atoms_of(sym: SymTick, t: int) -> set[int]:

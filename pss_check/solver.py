@@ -9,7 +9,11 @@ root ``r`` constrained by ``r*r == arg`` (non-linear real arithmetic, decided by
 ``abs/min/max`` and ``if`` become ``If`` terms, and ``/`` is z3's real division (x/0 is an
 unconstrained value; the checker never divides by an input in the packaged specs).
 ``sin/cos`` have no exact encoding: they are treated as fresh values in [-1, 1], a sound
-over-approximation that is reported when used.
+over-approximation that is reported when used. Every such value is recorded in
+:attr:`Z3Expr.trig` (function, argument, symbol) so that a caller can tighten it
+(:func:`trig_ties`: one value per function and argument, ``sin^2 + cos^2 == 1``) or fix the
+argument to an angle (:func:`trig_fix`: the sin/cos symbols become the float values the
+evaluators compute, and the constraints over the other inputs become polynomial/linear).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from typing import Any
 
+import numpy as np
 import z3
 
 from pss_spec.expr import (
@@ -50,9 +55,15 @@ __all__ = [
     "eq_value",
     "model_for",
     "neg",
+    "new_context",
     "strict_margin",
     "term_bool",
     "timeout_ms_default",
+    "trig_args",
+    "trig_fix",
+    "trig_symbols",
+    "trig_ties",
+    "trig_values",
 ]
 
 SAT = "sat"
@@ -66,32 +77,39 @@ timeout_ms_default = 10_000
 Term = Any  # an opaque z3 expression; only this module looks inside
 
 
-def conj(ts: Iterable[Term]) -> Term:
-    ts = list(ts)
-    return z3.And(*ts) if ts else z3.BoolVal(True)
+def new_context() -> Any:
+    """A fresh z3 context. z3's search depends on the ids of the terms it is given, which
+    depend on every term built before in the same context: building one question in a fresh
+    context makes its answer (model) the same in every run, not just in a fresh process."""
+    return z3.Context()
 
 
-def disj(ts: Iterable[Term]) -> Term:
+def conj(ts: Iterable[Term], ctx: Any = None) -> Term:
     ts = list(ts)
-    return z3.Or(*ts) if ts else z3.BoolVal(False)
+    return z3.And(*ts) if ts else z3.BoolVal(True, ctx)
+
+
+def disj(ts: Iterable[Term], ctx: Any = None) -> Term:
+    ts = list(ts)
+    return z3.Or(*ts) if ts else z3.BoolVal(False, ctx)
 
 
 def neg(t: Term) -> Term:
     return z3.Not(t)
 
 
-def term_bool(v: bool) -> Term:
-    return z3.BoolVal(bool(v))
+def term_bool(v: bool, ctx: Any = None) -> Term:
+    return z3.BoolVal(bool(v), ctx)
 
 
-def _num(v: float | int | bool | Fraction) -> Term:
+def _num(v: float | int | bool | Fraction, ctx: Any = None) -> Term:
     if isinstance(v, bool):
-        return z3.BoolVal(v)
+        return z3.BoolVal(v, ctx)
     if isinstance(v, int):
-        return z3.IntVal(v)
+        return z3.IntVal(v, ctx)
     if isinstance(v, Fraction):
-        return z3.RealVal(f"{v.numerator}/{v.denominator}")
-    return z3.RealVal(Fraction(v).limit_denominator(10**12) if abs(v) < 1e12 else v)
+        return z3.RealVal(f"{v.numerator}/{v.denominator}", ctx)
+    return z3.RealVal(Fraction(v).limit_denominator(10**12) if abs(v) < 1e12 else v, ctx)
 
 
 def _real(t: Term) -> Term:
@@ -101,11 +119,11 @@ def _real(t: Term) -> Term:
 class Solver:
     """A z3 solver with the checker's fixed seed and timeout."""
 
-    def __init__(self, timeout_ms: int = timeout_ms_default) -> None:
-        self._s = z3.Solver()
-        self._s.set("random_seed", SEED)
+    def __init__(self, timeout_ms: int = timeout_ms_default, seed: int = SEED, ctx: Any = None) -> None:
+        self._s = z3.Solver(ctx=ctx)
+        self._s.set("random_seed", int(seed))
         self._s.set("timeout", int(timeout_ms))
-        z3.set_param("smt.random_seed", SEED)
+        z3.set_param("smt.random_seed", int(seed))
 
     def add(self, *ts: Term) -> None:
         self._s.add(*ts)
@@ -141,6 +159,10 @@ class Solver:
         return z3.is_true(self._s.model().eval(t, model_completion=True))
 
 
+def _ctx_of(ts: Sequence[Term]) -> Any:
+    return ts[0].ctx if ts else None
+
+
 def _py(v: Term) -> float | int | bool:
     if z3.is_true(v):
         return True
@@ -172,6 +194,10 @@ class Z3Expr(ExprVisitor[Term]):
     over_approx: list[str] = field(default_factory=list)
     _derived: dict[str, Term] = field(default_factory=dict)
     _fresh: int = 0
+    #: the z3 context of every term built (None: z3's main context; see new_context)
+    ctx: Any = None
+    #: every over-approximated sin/cos: (function, argument term in degrees, its symbol)
+    trig: list[tuple[str, Term, Term]] = field(default_factory=list)
 
     def input_symbol(self, name: str) -> Term:
         if name in self.env:
@@ -180,34 +206,34 @@ class Z3Expr(ExprVisitor[Term]):
             inp = self.spec.input_by_name[name]
             base = inp.type.base
             if base == "bool":
-                s = z3.Bool(name)
+                s = z3.Bool(name, self.ctx)
             elif base == "int":
-                s = z3.Int(name)
+                s = z3.Int(name, self.ctx)
             else:
-                s = z3.Real(name)
+                s = z3.Real(name, self.ctx)
             self.symbols[name] = s
             if inp.range is not None and base != "bool":
                 lo, hi = inp.range
-                self.side.append(s >= _num(lo))
-                self.side.append(s <= _num(hi))
+                self.side.append(s >= _num(lo, self.ctx))
+                self.side.append(s <= _num(hi, self.ctx))
         return self.symbols[name]
 
     def free_symbol(self, sort: str, hint: str) -> Term:
         self._fresh += 1
         name = f"{hint}!{self._fresh}"
-        return {"bool": z3.Bool, "int": z3.Int}.get(sort, z3.Real)(name)
+        return {"bool": z3.Bool, "int": z3.Int}.get(sort, z3.Real)(name, self.ctx)
 
     def visit_Const(self, e: Const) -> Term:
         if isinstance(e.value, str):
-            return z3.IntVal(self.spec.modes.index(e.value))
-        return _num(e.value)
+            return z3.IntVal(self.spec.modes.index(e.value), self.ctx)
+        return _num(e.value, self.ctx)
 
     def visit_Name(self, e: Name) -> Term:
         k = e.kind
         if e.name in self.env and k not in ("param", "mode_const"):
             return self.env[e.name]
         if k == "param":
-            return _num(self.spec.param_by_name[e.name].value)
+            return _num(self.spec.param_by_name[e.name].value, self.ctx)
         if k in ("input", "raw"):
             return self.input_symbol(e.name)
         if k == "derived":
@@ -217,7 +243,7 @@ class Z3Expr(ExprVisitor[Term]):
         if k == "guard":
             return self.visit(self.spec.guard_by_name[e.name].expr)
         if k == "mode_const":
-            return z3.IntVal(self.spec.modes.index(e.name))
+            return z3.IntVal(self.spec.modes.index(e.name), self.ctx)
         sort = e.ty.base if e.ty is not None else "real"
         sym = self.free_symbol(sort if sort != "mode" else "int", f"{k}:{e.name}")
         self.env[e.name] = sym
@@ -282,6 +308,7 @@ class Z3Expr(ExprVisitor[Term]):
         r = self.free_symbol("real", f)
         self.side.append(r >= -1)
         self.side.append(r <= 1)
+        self.trig.append((f, _real(args[0]), r))
         self.over_approx.append(f"{f}() at line {e.line} over-approximated as a value in [-1, 1]")
         return r
 
@@ -290,17 +317,18 @@ class Z3Expr(ExprVisitor[Term]):
 
     def visit_Convert(self, e: Convert) -> Term:
         v = self.visit(e.operand)
-        return _real(v) * _num(e.factor) if e.factor.denominator != 1 else v * _num(e.factor.numerator)
+        return (_real(v) * _num(e.factor, self.ctx) if e.factor.denominator != 1
+                else v * _num(e.factor.numerator, self.ctx))
 
     # ---- helpers ---------------------------------------------------------------------
     def valuation_check(self, e: Expr, values: Mapping[str, Any]) -> str:
         """Is ``e`` true under the concrete ``values`` of its names? (``sat`` = true)."""
-        s = Solver()
+        s = Solver(ctx=self.ctx)
         s.add(*self.side)
         t = self.visit(e)
         for name, sym in list(self.symbols.items()) + list(self.env.items()):
             if name in values:
-                s.add(sym == _num(values[name]))
+                s.add(sym == _num(values[name], self.ctx))
         s.add(t)
         return s.check()
 
@@ -311,7 +339,7 @@ def enumerate_classes(features: Sequence[Term], side: Sequence[Term], symbols: M
     """All satisfiable valuations of the boolean ``features`` under the ``side`` conditions,
     each with one model (values of ``symbols``). Returns (classes, complete); ``complete`` is
     False when z3 answered ``unknown`` (the enumeration may then miss classes)."""
-    s = Solver(timeout_ms)
+    s = Solver(timeout_ms, ctx=_ctx_of([*side, *features]))
     s.add(*side)
     out: list[tuple[tuple[bool, ...], dict[str, float | int | bool]]] = []
     while len(out) < limit:
@@ -322,15 +350,17 @@ def enumerate_classes(features: Sequence[Term], side: Sequence[Term], symbols: M
             return out, False
         vals = tuple(s.eval_bool(f) for f in features)
         out.append((vals, s.model_values(symbols)))
-        s.add(z3.Or(*[f != z3.BoolVal(v) for f, v in zip(features, vals, strict=True)])
-              if features else z3.BoolVal(False))
+        s.add(z3.Or(*[f != z3.BoolVal(v, f.ctx) for f, v in zip(features, vals, strict=True)])
+              if features else z3.BoolVal(False, s._s.ctx))
     return out, False
 
 
 def model_for(constraints: Sequence[Term], symbols: Mapping[str, Term],
-              timeout_ms: int = timeout_ms_default) -> tuple[str, dict[str, float | int | bool]]:
-    """One model of ``constraints``: (``sat``, values) or (``unsat``/``unknown``, {})."""
-    s = Solver(timeout_ms)
+              timeout_ms: int = timeout_ms_default, seed: int = SEED
+              ) -> tuple[str, dict[str, float | int | bool]]:
+    """One model of ``constraints``: (``sat``, values) or (``unsat``/``unknown``, {}).
+    ``seed``: z3's random seed (fixed; a different one is a deterministic restart)."""
+    s = Solver(timeout_ms, seed, _ctx_of(constraints))
     s.add(*constraints)
     r = s.check()
     return r, (s.model_values(symbols) if r == SAT else {})
@@ -359,15 +389,82 @@ def strict_margin(t: Term, eps: float) -> Term:
             a, b = x.arg(0), x.arg(1)
             if z3.is_int(a) and z3.is_int(b):
                 return x
-            return _real(a) + _num(eps) <= _real(b)
+            return _real(a) + _num(eps, x.ctx) <= _real(b)
         if z3.is_app_of(x, z3.Z3_OP_GT) or z3.is_app_of(x, z3.Z3_OP_GE):
             a, b = x.arg(0), x.arg(1)
             if z3.is_int(a) and z3.is_int(b):
                 return x
-            return _real(a) >= _real(b) + _num(eps)
+            return _real(a) >= _real(b) + _num(eps, x.ctx)
         return x
     return go(t)
 
 
 def eq_value(sym: Term, v: float | int | bool) -> Term:
-    return sym == _num(v)
+    return sym == _num(v, sym.ctx)
+
+
+# ---- sin/cos: tightening and case splits on the angle ---------------------------------
+Trig = Sequence[tuple[str, Term, Term]]
+
+
+def trig_args(trig: Trig) -> list[str]:
+    """The distinct arguments of the recorded sin/cos values (keys, in first-use order)."""
+    out: dict[str, None] = {}
+    for _f, arg, _s in trig:
+        out[arg.sexpr()] = None
+    return list(out)
+
+
+def trig_ties(trig: Trig) -> list[Term]:
+    """A tighter (still sound) over-approximation of the recorded sin/cos values: the same
+    function of the same argument is one value, and ``sin^2 + cos^2 == 1`` per argument.
+    It is exact when the argument ranges over a full turn and is read nowhere else."""
+    groups: dict[str, dict[str, list[Term]]] = {}
+    for f, arg, sym in trig:
+        groups.setdefault(arg.sexpr(), {}).setdefault(f, []).append(sym)
+    out: list[Term] = []
+    for fs in groups.values():
+        for syms in fs.values():
+            out += [x == syms[0] for x in syms[1:]]
+        if "sin" in fs and "cos" in fs:
+            s0, c0 = fs["sin"][0], fs["cos"][0]
+            out.append(s0 * s0 + c0 * c0 == 1)
+    return out
+
+
+def _float_trig(f: str, deg: float) -> float:
+    # the value the numpy evaluator (vec.VecEval) computes for a float argument
+    x = np.radians(np.array([deg], dtype=float))
+    return float((np.sin(x) if f == "sin" else np.cos(x))[0])
+
+
+def trig_fix(trig: Trig, key: str, deg: float) -> list[Term]:
+    """Constraints fixing the argument ``key`` (see :func:`trig_args`) to ``deg`` degrees:
+    ``arg == deg`` and every sin/cos of it equal to the float value of sin/cos(``deg``).
+    With every argument fixed, the trig values are constants (no over-approximation left)."""
+    out: list[Term] = []
+    arg_done = False
+    for f, arg, sym in trig:
+        if arg.sexpr() != key:
+            continue
+        if not arg_done:
+            out.append(arg == _num(float(deg), arg.ctx))
+            arg_done = True
+        out.append(sym == _num(_float_trig(f, float(deg)), sym.ctx))
+    return out
+
+
+def trig_values(trig: Trig, model: Mapping[str, float | int | bool]) -> dict[str, dict[str, float]]:
+    """Per argument key, the (sin, cos) values of a model of :func:`model_for` called with
+    the symbols ``{f"trig!{i}": sym}`` of ``trig`` (entries the model leaves free are skipped)."""
+    out: dict[str, dict[str, float]] = {}
+    for i, (f, arg, _sym) in enumerate(trig):
+        v = model.get(f"trig!{i}")
+        if v is not None:
+            out.setdefault(arg.sexpr(), {}).setdefault(f, float(v))
+    return out
+
+
+def trig_symbols(trig: Trig) -> dict[str, Term]:
+    """The recorded sin/cos symbols under the names :func:`trig_values` reads."""
+    return {f"trig!{i}": sym for i, (_f, _a, sym) in enumerate(trig)}
