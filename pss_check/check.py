@@ -261,7 +261,8 @@ def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
                "tick-by-tick inputs from reset:", *trace_table(spec, trace)]
         findings.append(Finding("warning", "overlap", msg, sb.loc, det,
                                 {"first": la, "second": lb, "channel": ch, "winner": lb,
-                                 "inputs": inp, "state": st, "ticks": len(trace)}))
+                                 "inputs": inp, "state": st, "ticks": len(trace),
+                                 "trace": [t.inputs for t in trace], "out": last.outputs[ch]}))
 
 
 def _counters(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:

@@ -204,8 +204,14 @@ def test_default_spec_full_check_decides_every_property():
     assert r.stats["states"] == 268_384 and r.stats["transitions"] == 1_645_776
     assert v["speed_limit"].verdict == "refuted" and v["speed_limit"].replayed and len(v["speed_limit"].trace) == 8
     assert v["boost_and_brake"].verdict == "reachable" and v["boost_and_brake"].replayed
-    for pid in ("edge_forces_reverse", "stop_output", "boost_bounded", "recovery_bounded", "stop_hold_bounded"):
+    for pid in ("edge_forces_reverse", "stop_output", "boost_bounded", "recovery_bounded", "stop_hold_bounded",
+                "edge_leads_to_recovery", "recovery_ends"):
         assert v[pid].verdict == "proved", pid
+    assert "compositional" in v["edge_leads_to_recovery"].tags
+    assert v["recovery_returns_nominal"].verdict == "refuted" and v["recovery_returns_nominal"].replayed
+    assert len(v["recovery_returns_nominal"].trace) == 35 and "cone-shortest" in v["recovery_returns_nominal"].tags
+    assert v["stop_and_recovery"].verdict == "reachable" and len(v["stop_and_recovery"].trace) == 8
+    assert v["stop_latch_held"].verdict == "refuted" and len(v["stop_latch_held"].trace) == 2
     trunc = next(f for f in r.findings if f.code == "truncated")
     assert "component states: [77, 122, 31, 9, 3, 26]" in trunc.details
     assert r.exit_code == 0
