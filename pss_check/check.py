@@ -177,7 +177,16 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
     t_resp = 0.0
     if "properties" in only:
         for p in spec.properties:
-            v = check_property(g, ab, p)
+            v2 = None
+            if p.kind == "response" and comp is not None and ab.complete and not g.omega_unsound:
+                # the cone decides a response (proof, or a replayed shortest counterexample:
+                # its shortest over-approximate violation is a lower bound); the exact graph
+                # is searched only when the cone leaves it open
+                from .compose import response_check
+                t3 = time.perf_counter()
+                v2 = response_check(ab, comp, p, g.caps, max_states=max_states)
+                t_resp += time.perf_counter() - t3
+            v = v2 if v2 is not None else check_property(g, ab, p)
             if v.verdict == "unknown" and comp is not None and comp.result.get(p.id) == "holds" \
                     and not g.omega_unsound and ab.complete:
                 v = Verdict(p, "proved" if p.kind == "invariant" else "unreachable",
@@ -185,17 +194,8 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
                             f"components' state-predicate valuations x all {len(ab.classes)} input classes "
                             f"(components {comp.components}, {comp.component_states} states)",
                             tags=["compositional"])
-            if v.verdict == "unknown" and p.kind == "response" and comp is not None and ab.complete \
-                    and not g.omega_unsound:
-                from .compose import response_check
-                t3 = time.perf_counter()
-                v2 = response_check(ab, comp, p, g.caps, max_states=max_states,
-                                    min_len=int(g.depth.max()) - 1)
-                t_resp += time.perf_counter() - t3
-                if v2 is not None:
-                    v = v2
-                else:
-                    v.detail += "; compositional: " + "; ".join(comp.response_log.get(p.id, []))
+            if v.verdict == "unknown" and p.kind == "response" and comp is not None:
+                v.detail += "; compositional: " + "; ".join(comp.response_log.get(p.id, []))
             verdicts.append(v)
             if v.verdict == "unknown":
                 unknown = True
