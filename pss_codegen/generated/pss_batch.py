@@ -21,7 +21,10 @@ int64 (a Python int in the scalar shield).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -131,6 +134,25 @@ PARAMETERS: dict[str, float | int | bool] = {
 }
 MODE_DTYPE = np.int8
 _BRANCH_FREE_MIN = 4096  # lanes; below this a masked copy is cheaper
+#: lanes from which ``step`` splits the batch across threads (numpy releases the GIL);
+#: the environment variable PSS_BATCH_THREADS sets the thread count (1 disables it)
+_PARALLEL_MIN = 32768
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _threads(n: int) -> int:
+    """How many threads step n lanes: 1 below _PARALLEL_MIN lanes."""
+    if n < _PARALLEL_MIN:
+        return 1
+    env = os.environ.get("PSS_BATCH_THREADS", "")
+    k = int(env) if env.isdigit() else (os.cpu_count() or 1)
+    return max(1, min(k, 8, n // (_PARALLEL_MIN // 2)))
+
+
+def _pool(k: int) -> ThreadPoolExecutor:
+    if not _POOL or _POOL[0]._max_workers < k:
+        _POOL[:] = [ThreadPoolExecutor(max_workers=k, thread_name_prefix="pss-batch")]
+    return _POOL[0]
 
 
 class InputNameError(KeyError):
@@ -341,7 +363,40 @@ class BatchShield:
         )
 
     def step(self, arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        """Run one tick on every lane: command channels, ``mode`` (indices) and ``failsafe``."""
+        """Run one tick on every lane: command channels, ``mode`` (indices) and ``failsafe``.
+
+        Large batches are split into contiguous lane ranges stepped in parallel threads on
+        views of the state; every operation is per lane, so the result is the same.
+        """
+        k = _threads(self.n)
+        if k == 1:
+            return self._step(arrays)
+        if len(arrays) != 12 or any(name not in arrays for name in INPUTS):
+            raise _input_name_error(arrays)
+        cuts = [self.n * i // k for i in range(k + 1)]
+        jobs = []
+        for lo, hi in pairwise(cuts):
+            part = object.__new__(BatchShield)
+            part.n = hi - lo
+            part.stop_count = self.stop_count[lo:hi]
+            part.boost = self.boost[lo:hi]
+            part.boot_step = self.boot_step[lo:hi]
+            part.stop_intent_step = self.stop_intent_step[lo:hi]
+            part.stop_intent = self.stop_intent[lo:hi]
+            part.wait_step = self.wait_step[lo:hi]
+            part.near_edge_step = self.near_edge_step[lo:hi]
+            part.near_edge = self.near_edge[lo:hi]
+            part.avoid_out_step = self.avoid_out_step[lo:hi]
+            part.steer_set = self.steer_set[lo:hi]
+            part.forced_reverse = self.forced_reverse[lo:hi]
+            part.forced_reverse_step = self.forced_reverse_step[lo:hi]
+            sub = {name: (a[lo:hi] if np.ndim(a) else a) for name, a in arrays.items()}
+            jobs.append(_pool(k).submit(part._step, sub))
+        outs = [j.result() for j in jobs]
+        return {key: np.concatenate([o[key] for o in outs]) for key in OUTPUTS}
+
+    def _step(self, arrays: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        """One tick on the lanes of this object (the whole batch, or one thread range)."""
         n = self.n
         try:
             x = arrays["x"]
