@@ -6,10 +6,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import networkx as nx
-import numpy as np
-
-from pss_spec.model import Apply, Assign, If, Loc, Spec
+from pss_spec.model import Apply, Assign, Loc, Spec
 
 from .abstract import Abstraction, Unsupported, abstract
 from .explore import Graph, explore
@@ -128,7 +125,8 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
         findings.append(Finding("warning", "truncated", f"exact exploration stopped at {g.n_states} states "
                                 f"(--max-states {max_states}, complete to depth {int(g.depth.max()) - 1}): "
                                 "refutations below are shortest; proofs come from the compositional "
-                                "over-approximation; dead-code, counter and liveness analyses are skipped",
+                                "over-approximation; dead code, modes, counters and liveness combine the "
+                                "exact witnesses with the compositional over-approximation",
                                 _spec_loc(spec),
                                 [f"components: {comp.components}", f"component states: {comp.component_states}",
                                  f"product sigmas: {comp.product_sigmas}"] + ([comp.reason] if comp.reason else [])))
@@ -149,29 +147,23 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
                                 + (" [over-approximate: saturated " + ", ".join(stats["saturated"]) + "]"
                                    if stats["saturated"] else ""), loc0,
                                 [f"feature: {f}" for f in ab.feature_text]))
-        seen_modes = set(np.nonzero(g.modes_seen)[0].tolist())
-        for i, st in enumerate(spec.states):
-            if spec.modes.index(st.name) not in seen_modes and not g.truncated:
-                findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
-                                        f"({st.title}) is never entered", st.loc,
-                                        data={"state": st.name, "exact": not g.truncated}))
-            del i
+        unknown |= _modes(g, ab, comp, findings)
     timings["reach"] = time.perf_counter() - t
     t = time.perf_counter()
-    if "dead" in only and not g.truncated:
-        _dead(g, ab, findings)
+    if "dead" in only:
+        unknown |= _dead(g, ab, comp, findings)
     timings["dead"] = time.perf_counter() - t
     t = time.perf_counter()
     if "overlap" in only:
         _overlaps(g, ab, findings)
     timings["overlap"] = time.perf_counter() - t
     t = time.perf_counter()
-    if "counters" in only and not g.truncated:
-        _counters(g, ab, findings)
+    if "counters" in only:
+        unknown |= _counters(g, ab, comp, findings)
     timings["counters"] = time.perf_counter() - t
     t = time.perf_counter()
-    if "liveness" in only and not g.truncated:
-        _liveness(g, ab, findings)
+    if "liveness" in only:
+        unknown |= _liveness(g, ab, comp, findings)
     timings["liveness"] = time.perf_counter() - t
     t = time.perf_counter()
     t_resp = 0.0
@@ -219,15 +211,57 @@ def _stmt_loc(s: Any) -> Loc:
     return s.loc  # type: ignore[no-any-return]
 
 
-def _dead(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+def _trace_of(g: Graph, ab: Abstraction, node: int, cls: int | None = None) -> list[Tick]:
+    steps = [*g.path(node)] + ([(node, cls)] if cls is not None else [])
+    return replay(g.spec, [dict(ab.classes[c].inputs) for _n, c in steps])
+
+
+def _modes(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
+    from .reach import modes
     spec = g.spec
+    unknown = False
+    entered = []
+    for st, (status, e) in zip(spec.states, [modes(g, comp)[spec.modes.index(s.name)] for s in spec.states],
+                               strict=True):
+        if status == "entered":
+            ticks = int(g.depth[g.src[e]]) + 1 if e >= 0 else 0
+            entered.append(f"{st.name} (first after {ticks} ticks)")
+        elif status == "never":
+            src = "exact search" if not g.truncated else "compositional over-approximation: no product sigma x class"
+            findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
+                                    f"({st.title}) is never entered ({src})", st.loc,
+                                    data={"state": st.name, "exact": not g.truncated}))
+        else:
+            unknown = True
+            findings.append(Finding("warning", "unknown", f"operational state {st.name}: entered? unknown (not "
+                                    "entered within the exact search's depth, possible in the compositional "
+                                    "over-approximation)", st.loc, data={"state": st.name}))
+    if entered:
+        findings.append(Finding("note", "entered", "operational states entered (witnessed by the exact search): "
+                                + ", ".join(entered), spec.states[0].loc,
+                                data={"states": [e.split(" ")[0] for e in entered]}))
+    return unknown
+
+
+def _dead(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
+    from .reach import dead_code
+    spec = g.spec
+    status = dead_code(g, comp)
+    unknown = False
     for sid, (s, label) in enumerate(g.stmts):
-        if g.stmt_node[sid] < 0:
-            what = (f"apply {s.output}" if isinstance(s, Apply) else
-                    f"update {s.target}" if isinstance(s, Assign) else "if")
-            findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute",
-                                    _stmt_loc(s), data={"rule": label}))
-        if isinstance(s, Apply) and g.stmt_node[sid] >= 0:
+        what = (f"apply {s.output}" if isinstance(s, Apply) else
+                f"update {s.target}" if isinstance(s, Assign) else "if")
+        if status[sid] == "dead":
+            how = "" if not g.truncated else (" (compositional: its condition is false on every product of the "
+                                              "components' reachable predicate valuations x every input class)")
+            findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute{how}",
+                                    _stmt_loc(s), data={"rule": label, "exact": not g.truncated}))
+        elif status[sid] == "unknown":
+            unknown = True
+            findings.append(Finding("warning", "unknown", f"{label}: '{what}': can it execute? unknown (not run "
+                                    "within the exact search's depth, possible in the compositional "
+                                    "over-approximation)", _stmt_loc(s), data={"rule": label}))
+        if isinstance(s, Apply) and g.stmt_node[sid] >= 0 and not g.truncated:
             o = spec.output_by_name[s.output]
             wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer]
             if o.assigns and not wins:
@@ -239,10 +273,7 @@ def _dead(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
                                         f"{label}: override {s.output} runs but never takes effect: every channel "
                                         f"it writes is always overwritten later (e.g. by {', '.join(winners)})",
                                         _stmt_loc(s), data={"output": s.output}))
-        if isinstance(s, If):
-            for bi, (_c, br) in enumerate(s.branches):
-                if br and g.stmt_node[g.stmts.index((br[0], f"{label}/branch{bi}"))] < 0:
-                    pass  # reported through the branch's first statement
+    return unknown
 
 
 def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
@@ -265,73 +296,75 @@ def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
                                  "trace": [t.inputs for t in trace], "out": last.outputs[ch]}))
 
 
-def _counters(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+def _counters(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
+    from .reach import REPLAY_TICKS, counters
     spec = g.spec
-    for v, om in g.omega_nodes.items():
-        if not len(om):
-            continue
-        var = spec.variable_by_name[v]
-        inc = g.inc_at_omega[v]
-        dg: nx.DiGraph = nx.DiGraph()
-        dg.add_edges_from(zip(g.src[inc].tolist(), g.dst[inc].tolist(), strict=True))
-        try:
-            cyc = nx.find_cycle(dg)
-        except nx.NetworkXNoCycle:
-            cyc = []
-        first = int(om[np.argmin(g.depth[om])])
-        path = g.path(first)
-        trace = replay(spec, [dict(ab.classes[c].inputs) for _n, c in path])
-        if cyc:
-            classes = []
-            for a, b in cyc:
-                m = np.nonzero((g.src[inc] == a) & (g.dst[inc] == b))[0][0]
-                classes.append(int(g.cls[inc[m]]))
-            det = ["input pattern: reach the cap with the ticks below, then repeat the cycle:"] + \
-                trace_table(spec, trace) + [f"  repeat: {fmt_inputs(spec, ab.classes[c].inputs)}" for c in classes]
+    unknown = False
+    bounded = []
+    for r in counters(ab, g, comp):
+        var = spec.variable_by_name[r.counter]
+        if r.verdict == "unbounded":
+            pre = replay(spec, [dict(ab.classes[c].inputs) for c in r.prefix])
+            det = [f"input pattern ({r.source} graph): the {len(r.prefix)} ticks below from reset, then repeat "
+                   f"the {len(r.cycle)}-tick cycle forever:", *trace_table(spec, pre),
+                   *[f"  repeat: {fmt_inputs(spec, ab.classes[c].inputs)}" for c in r.cycle],
+                   f"replayed from reset through the generated Shield for {REPLAY_TICKS} ticks: {r.counter} = "
+                   f"{r.values[-1]} (after ticks 50/100/150/200: "
+                   f"{', '.join(str(r.values[k - 1]) for k in (50, 100, 150, 200) if k <= len(r.values))})"]
+            cap = g.caps.get(r.counter)
             findings.append(Finding("warning", "unbounded-counter",
-                                    f"counter {v} can grow without bound (a cycle of ticks increments it forever); "
-                                    f"exploration saturates it at {g.caps[v]} (= '{g.caps[v]} or more'); "
-                                    f"verdicts through those states are tagged saturated:{v}", var.loc, det,
-                                    {"counter": v, "cap": g.caps[v], "unbounded": True}))
+                                    f"counter {r.counter} can grow without bound (a cycle of ticks increments it "
+                                    f"forever; replayed: {r.values[-1]} after {REPLAY_TICKS} ticks)"
+                                    + (f"; exploration saturates it at {cap} (= '{cap} or more'), verdicts "
+                                       f"through those states are tagged saturated:{r.counter}" if cap else ""),
+                                    var.loc, det,
+                                    {"counter": r.counter, "cap": cap, "unbounded": True, "source": r.source,
+                                     "pattern": [ab.classes[c].inputs for c in r.cycle],
+                                     "prefix": [ab.classes[c].inputs for c in r.prefix],
+                                     "replayed": r.values[-1]}))
+        elif r.verdict == "bounded":
+            bounded.append(f"{r.counter} <= {r.bound}" + (f" ({r.reason})" if r.reason else ""))
         else:
-            findings.append(Finding("note", "saturated-counter",
-                                    f"counter {v} reaches the saturation cap {g.caps[v]} (bounded: no tick cycle "
-                                    f"keeps incrementing it there); values above {g.caps[v]} are merged",
-                                    var.loc, trace_table(spec, trace), {"counter": v, "cap": g.caps[v],
-                                                                       "unbounded": False}))
+            unknown = True
+            findings.append(Finding("warning", "unknown", f"counter {r.counter}: bounded? unknown ({r.reason})",
+                                    var.loc, data={"counter": r.counter}))
+    if bounded:
+        src = "exact graph" if not g.truncated else "component graphs (over-approximation)"
+        findings.append(Finding("note", "bounded-counters", f"bounded counters ({src}): " + ", ".join(bounded),
+                                _spec_loc(spec), data={"bounded": bounded}))
+    return unknown
 
 
-def _liveness(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
+def _liveness(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
+    from .reach import liveness
     spec = g.spec
-    z = spec.modes.index(spec.default_state)
-    n = g.n_states
-    ok = np.zeros(n, dtype=bool)
-    seeds = np.unique(g.src[g.mode == z])
-    ok[seeds] = True
-    valid = g.dst >= 0
-    src, dst = g.src[valid], g.dst[valid]
-    order = np.argsort(dst, kind="stable")
-    ds = dst[order]
-    starts = np.searchsorted(ds, np.arange(n + 1))
-    frontier = seeds
-    while len(frontier):
-        idx = np.concatenate([order[starts[x]:starts[x + 1]] for x in frontier.tolist()]) \
-            if len(frontier) < 2000 else order[np.isin(ds, frontier)]
-        pre = np.unique(src[idx])
-        pre = pre[~ok[pre]]
-        ok[pre] = True
-        frontier = pre
-    bad = np.nonzero(~ok)[0]
-    if len(bad):
-        b = int(bad[np.argmin(g.depth[bad])])
-        trace = replay(spec, [dict(ab.classes[c].inputs) for _n, c in g.path(b)])
-        findings.append(Finding("warning", "no-return", f"{len(bad)} reachable states from which "
-                                f"{spec.default_state} can never be reached again", spec.states[0].loc,
+    lr = liveness(ab, g, comp)
+    z = spec.default_state
+    unknown = False
+    if lr.verdict == "traps":
+        b = min(lr.traps, key=lambda n: int(g.depth[n]))
+        trace = _trace_of(g, ab, b)
+        how = "" if not g.truncated else " (compositional: a component state that cannot reach a tick of " \
+            f"{z} in its component graph; the example is a real state of the exact search)"
+        findings.append(Finding("warning", "no-return", f"{len(lr.traps)} reachable states from which "
+                                f"{z} can never be reached again{how}", spec.states[0].loc,
                                 [f"e.g. {fmt_state(g.state(b))}, reached by:", *trace_table(spec, trace)],
-                                {"count": len(bad)}))
+                                {"count": len(lr.traps)}))
+    elif lr.verdict == "all-return":
+        det = []
+        if lr.calm_class >= 0:
+            calm = fmt_inputs(spec, ab.classes[lr.calm_class].inputs)
+            det = [f"proof (compositional): repeating the input class {calm} "
+                   "drives every component to a fixed state (upstream first; a counter only counting down at its "
+                   f"cap leaves it), and their product reports {z}",
+                   f"exact search: {lr.n_ok} of {g.n_states} explored states reach {z} in the explored graph"]
+        findings.append(Finding("note", "no-return", f"{z} is reachable again from every reachable state",
+                                spec.states[0].loc, det, data={"count": 0}))
     else:
-        findings.append(Finding("note", "no-return", f"{spec.default_state} is reachable again from every "
-                                "reachable state", spec.states[0].loc, data={"count": 0}))
+        unknown = True
+        findings.append(Finding("warning", "unknown", f"states from which {z} can never be reached again: "
+                                f"unknown ({lr.reason})", spec.states[0].loc, data={"count": -1}))
     # totality: the sequential semantics is total by construction (no rule applies -> default)
     findings.append(Finding("note", "totality", f"total by construction: a tick where no rule applies "
-                            f"reports the default state {spec.default_state}", Loc(spec.file, 1, 1)))
+                            f"reports the default state {z}", Loc(spec.file, 1, 1)))
+    return unknown

@@ -43,8 +43,14 @@ class Compositional:
     reason: str = ""
     #: response id -> what the cone explorations of :func:`response_check` did (for the report)
     response_log: dict[str, list[str]] = field(default_factory=dict)
-    #: internal: the decomposition, reused by :func:`response_check`
+    #: internal: the decomposition, reused by :func:`response_check` and :mod:`pss_check.reach`
     ctx: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: statement id -> its pc holds for some product sigma x class (False: dead, soundly)
+    stmt_possible: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: mode index -> some product sigma x class reports it (False: never entered, soundly)
+    mode_possible: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    #: component -> row -> some product sigma with that row has a class whose mode is the default
+    default_rows: list[np.ndarray] = field(default_factory=list)
 
 
 def _names(key: str, var_names: set[str]) -> set[str]:
@@ -103,11 +109,15 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
     init = {v.name: v.init for v in spec.variables}
     reps: list[list[dict[str, Any]]] = []   # component -> representative states (its variables)
     rows: list[np.ndarray] = []             # component -> distinct projected predicate rows
+    graphs: list[Any] = []                  # component -> its exploration (a Graph)
+    row_of: list[np.ndarray] = []           # component -> component state -> row index
+    anc_l: list[list[int]] = []             # component -> its upstream components
     for ci, comp in enumerate(comps):
         anc: set[int] = set()
         for v in comp:
             anc |= {comp_of[u] for u in nx.ancestors(dg, v)}
         anc.discard(ci)
+        anc_l.append(sorted(anc))
         free: dict[str, list[Any]] = {}
         others = [v for v in vars_ if v not in comp]
         alts = list(itertools.product(*[reps[a] for a in sorted(anc)])) or [()]
@@ -127,13 +137,19 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
         bits = eng.sigma_bits(st, cg.n_states)[:, cols]
         vcols = [vars_.index(v) for v in comp if spec.variable_by_name[v].kind == "value"]
         key = np.concatenate([bits.astype(np.int64), cg.codes[:, vcols]], axis=1)
-        _u, first = np.unique(key, axis=0, return_index=True)
-        first = np.sort(first)
+        _u, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(first)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        row_of.append(rank[inv.reshape(-1)])
+        first = first[order]
         rows.append(bits[first])
+        graphs.append(cg)
         rep_at = np.arange(cg.n_states) if set(comp) & value_deps else first
         reps.append([{v: st[v][i].item() for v in comp} for i in rep_at])
     out.ctx = {"comps": comps, "comp_of": comp_of, "dg": dg, "reps": reps, "init": init, "eng": eng,
-               "vars": vars_, "pred_vars": pred_vars}
+               "vars": vars_, "pred_vars": pred_vars, "graphs": graphs, "row_of": row_of,
+               "pred_comp": pred_comp, "ancestors": anc_l, "caps": dict(caps)}
     sizes = [len(r) for r in rows]
     total = int(np.prod(sizes)) if sizes else 1
     out.product_sigmas = total
@@ -149,6 +165,10 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
     sat = {pid: False for pid in plain}
     idx = np.array(list(itertools.product(*[range(s) for s in sizes])), dtype=np.int64).reshape(total, len(sizes))
     chunk = max(1, 100_000 // max(eng.K, 1))
+    stmt_possible = np.zeros(len(eng.pcs), dtype=bool)
+    mode_possible = np.zeros(len(spec.modes), dtype=bool)
+    z_def = spec.modes.index(spec.default_state)
+    default_rows = [np.zeros(s, dtype=bool) for s in sizes]
     for c0 in range(0, total, chunk):
         ii = idx[c0:c0 + chunk]
         bits = np.tile(b0, (len(ii), 1))
@@ -157,10 +177,19 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
             if cols:
                 bits[:, cols] = rows[ci][ii[:, ci]]
         memo = eng.evaluate(bits)
+        for sid, pc in enumerate(eng.pcs):
+            if not stmt_possible[sid]:
+                stmt_possible[sid] = bool(memo[pc].any())
+        mode = eng.mode_of(memo, len(ii))
+        mode_possible[np.unique(mode)] = True
+        has_def = (mode == z_def).any(axis=1)
+        for ci in range(len(comps)):
+            default_rows[ci][ii[has_def, ci]] = True
         for pid in plain:
             tv: np.ndarray = memo[term[pid]]
             violable[pid] |= bool((~tv).any())
             sat[pid] |= bool(tv.any())
+    out.stmt_possible, out.mode_possible, out.default_rows = stmt_possible, mode_possible, default_rows
     kinds = {p.id: p.kind for p in spec.properties}
     for pid in plain:
         k = kinds.get(pid, "invariant")
