@@ -246,17 +246,25 @@ def _modes(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> boo
 def _dead(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
     from .reach import dead_code
     spec = g.spec
-    status = dead_code(g, comp)
+    status = dead_code(ab, g, comp)
     unknown = False
     for sid, (s, label) in enumerate(g.stmts):
         what = (f"apply {s.output}" if isinstance(s, Apply) else
                 f"update {s.target}" if isinstance(s, Assign) else "if")
-        if status[sid] == "dead":
-            how = "" if not g.truncated else (" (compositional: its condition is false on every product of the "
-                                              "components' reachable predicate valuations x every input class)")
+        st, src, wit = status[sid]
+        if st == "live" and src == "cone":
+            findings.append(Finding("note", "live-code", f"{label}: '{what}' executes (deeper than the exact "
+                                    f"search: {len(wit)} ticks, found on a cone of its components, replayed)",
+                                    _stmt_loc(s), ["inputs from reset:", *trace_table(
+                                        spec, replay(spec, [dict(ab.classes[c].inputs) for c in wit]))],
+                                    {"rule": label, "ticks": len(wit)}))
+        if st == "dead":
+            how = {"exact": "", "compositional": " (compositional: its condition is false on every product of "
+                   "the components' reachable predicate valuations x every input class)",
+                   "cone": " (its upstream-closed cone, explored exactly, never enables it)"}[src]
             findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute{how}",
                                     _stmt_loc(s), data={"rule": label, "exact": not g.truncated}))
-        elif status[sid] == "unknown":
+        elif st == "unknown":
             unknown = True
             findings.append(Finding("warning", "unknown", f"{label}: '{what}': can it execute? unknown (not run "
                                     "within the exact search's depth, possible in the compositional "
@@ -329,7 +337,7 @@ def _counters(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> 
             findings.append(Finding("warning", "unknown", f"counter {r.counter}: bounded? unknown ({r.reason})",
                                     var.loc, data={"counter": r.counter}))
     if bounded:
-        src = "exact graph" if not g.truncated else "component graphs (over-approximation)"
+        src = "exact graph" if not g.truncated else "component graphs / upstream-closed cones"
         findings.append(Finding("note", "bounded-counters", f"bounded counters ({src}): " + ", ".join(bounded),
                                 _spec_loc(spec), data={"bounded": bounded}))
     return unknown

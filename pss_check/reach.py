@@ -35,7 +35,7 @@ import networkx as nx
 import numpy as np
 
 from .abstract import Abstraction
-from .explore import Graph, _pure_inc_cycle
+from .explore import Graph
 
 __all__ = ["REPLAY_TICKS", "CounterResult", "LiveResult", "counters", "dead_code", "liveness", "modes",
            "shield_replay_counter"]
@@ -44,17 +44,23 @@ __all__ = ["REPLAY_TICKS", "CounterResult", "LiveResult", "counters", "dead_code
 REPLAY_TICKS = 200
 
 
-def dead_code(g: Graph, comp: Any) -> list[str]:
-    """Statement id -> "live" (the exact search ran it), "dead" (its pc is false on every
-    product sigma, or the exact search is complete), or "unknown"."""
-    out = []
+def dead_code(ab: Abstraction, g: Graph, comp: Any) -> list[tuple[str, str, list[int]]]:
+    """Statement id -> (status, source, witness classes): "live" (the exact search ran it, or a
+    replayed run of its upstream-closed cone), "dead" (the exact search is complete, its pc is
+    false on every product sigma, or on the exact cone), or "unknown"."""
+    out: list[tuple[str, str, list[int]]] = []
     for sid in range(len(g.stmts)):
         if g.stmt_node[sid] >= 0:
-            out.append("live")
-        elif not g.truncated or (comp is not None and len(comp.stmt_possible) and not comp.stmt_possible[sid]):
-            out.append("dead")
+            out.append(("live", "exact", []))
+        elif not g.truncated:
+            out.append(("dead", "exact", []))
+        elif comp is not None and len(comp.stmt_possible) and not comp.stmt_possible[sid]:
+            out.append(("dead", "compositional", []))
+        elif comp is not None and comp.ctx:
+            st, cls = stmt_by_cone(ab, comp, sid)
+            out.append((st, "cone", cls))
         else:
-            out.append("unknown")
+            out.append(("unknown", "", []))
     return out
 
 
@@ -108,16 +114,27 @@ def _grows(vals: list[int], n_prefix: int, period: int) -> bool:
 
 
 def _cycle_of(cg: Graph, v: str) -> tuple[list[int], list[int]]:
+    """A reachable cycle of ticks that increments v at its cap and never leaves the cap (so
+    never resets it): (classes from reset to the cycle, classes of the cycle), or ([], [])."""
+    j = cg.var_names.index(v)
+    cap = cg.caps[v]
     inc = cg.inc_at_omega.get(v, np.zeros(0, dtype=np.int64))
     inc = inc[cg.dst[inc] >= 0] if len(inc) else inc
-    cyc = _pure_inc_cycle(cg.src[inc], cg.dst[inc]) if len(inc) else []
-    if not cyc:
+    if not len(inc):
         return [], []
-    classes = []
-    for a, b in cyc:
-        m = np.nonzero((cg.src[inc] == a) & (cg.dst[inc] == b))[0][0]
-        classes.append(int(cg.cls[inc[m]]))
-    return [c for _n, c in cg.path(cyc[0][0])], classes
+    at = np.nonzero((cg.dst >= 0) & (cg.codes[cg.src, j] == cap) & (cg.codes[np.maximum(cg.dst, 0), j] == cap))[0]
+    dg: nx.DiGraph = nx.DiGraph()
+    for e in at.tolist():
+        dg.add_edge(int(cg.src[e]), int(cg.dst[e]), cls=int(cg.cls[e]))
+    for e in inc.tolist():
+        a, b = int(cg.src[e]), int(cg.dst[e])
+        try:
+            back = nx.shortest_path(dg, b, a)
+        except (nx.NetworkXNoPath, nx.NodeNotFound):
+            continue
+        classes = [int(cg.cls[e])] + [dg[x][y]["cls"] for x, y in itertools.pairwise(back)]
+        return [c for _n, c in cg.path(a)], classes
+    return [], []
 
 
 def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
@@ -139,14 +156,13 @@ def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
         res = CounterResult(v, "unknown", reason="the exact search is truncated and no decomposition")
         for src, cg in graphs:
             om = cg.omega_nodes.get(v, np.zeros(0, dtype=np.int64))
-            if src == "exact" and g.truncated:
-                if len(om):
-                    prefix, cyc = _cycle_of(cg, v)
-                    if cyc:
-                        vals = shield_replay_counter(spec, ab, v, prefix, cyc)
-                        if _grows(vals, len(prefix), len(cyc)):
-                            res = CounterResult(v, "unbounded", src, prefix=prefix, cycle=cyc, values=vals)
-                            break
+            if cg.truncated:  # a truncated graph only witnesses (an incrementing cycle, replayed)
+                prefix, cyc = _cycle_of(cg, v) if len(om) else ([], [])
+                if cyc:
+                    vals = shield_replay_counter(spec, ab, v, prefix, cyc)
+                    if _grows(vals, len(prefix), len(cyc)):
+                        res = CounterResult(v, "unbounded", src, prefix=prefix, cycle=cyc, values=vals)
+                        break
                 continue
             if not len(om):
                 bound = int(max(cg.decode(v, int(c)) for c in np.unique(cg.codes[:, j])))
@@ -154,20 +170,44 @@ def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
                 break
             prefix, cyc = _cycle_of(cg, v)
             if not cyc:
-                res = CounterResult(v, "bounded" if src == "exact" else "unknown", src, bound=cg.caps[v],
-                                    reason="" if src == "exact" else
-                                    f"reaches its cap {cg.caps[v]} in its component without an incrementing cycle")
-                if src == "exact":
-                    res.reason = f"reaches the cap {cg.caps[v]}, no tick cycle keeps incrementing it there"
-                break
+                if src == "exact":  # complete graph: every run increments it at the cap finitely often
+                    res = CounterResult(v, "bounded", src, bound=cg.caps[v],
+                                        reason=f"reaches the cap {cg.caps[v]}, no cycle of ticks increments it there")
+                    break
+                res = CounterResult(v, "unknown", src, bound=cg.caps[v],
+                                    reason=f"reaches its cap {cg.caps[v]} without an incrementing cycle")
+                continue
             vals = shield_replay_counter(spec, ab, v, prefix, cyc)
             if _grows(vals, len(prefix), len(cyc)):
                 res = CounterResult(v, "unbounded", src, prefix=prefix, cycle=cyc, values=vals)
                 break
             res = CounterResult(v, "unknown", src, prefix=prefix, cycle=cyc, values=vals,
                                 reason="the incrementing cycle of the over-approximation does not replay")
+        if res.verdict == "unknown" and ctx and len(ctx["graphs"][ctx["comp_of"][v]].keys) <= 5_000:
+            cone = _counter_cone(ab, comp, v)
+            if cone is not None:
+                if not len(cone.omega_nodes.get(v, [])):
+                    res = CounterResult(v, "bounded", "cone", bound=int(max(
+                        cone.decode(v, int(c)) for c in np.unique(cone.codes[:, j]))))
+                else:
+                    prefix, cyc = _cycle_of(cone, v)
+                    vals = shield_replay_counter(spec, ab, v, prefix, cyc) if cyc else []
+                    if cyc and _grows(vals, len(prefix), len(cyc)):
+                        res = CounterResult(v, "unbounded", "cone", prefix=prefix, cycle=cyc, values=vals)
         out.append(res)
     return out
+
+
+def _counter_cone(ab: Abstraction, comp: Any, v: str, max_cap: int = 1024) -> Graph | None:
+    """The upstream-closed cone of v's component (exact projection), its cap doubled while v
+    reaches the cap without an incrementing cycle (as :func:`pss_check.explore.explore` does)."""
+    ctx = comp.ctx
+    caps = dict(ctx["caps"])
+    while True:
+        cg = closed_cone(ab, comp, {ctx["comp_of"][v]}, caps)
+        if cg is None or not len(cg.omega_nodes.get(v, [])) or _cycle_of(cg, v)[1] or caps[v] * 2 > max_cap:
+            return cg
+        caps[v] *= 2
 
 
 @dataclass
@@ -274,27 +314,38 @@ def _calming_class(ab: Abstraction, comp: Any, max_classes: int) -> int:
     mode0 = eng.mode_of(memo0, 1)[0]
     cands = np.nonzero(mode0 == z)[0][:max_classes].tolist()
     for c in cands:
-        fixed: dict[str, Any] = {}
-        okc = True
-        for ci, members in enumerate(ctx["comps"]):
-            f = _component_fixed(ab, comp, ci, members, c, fixed)
-            if f is None:
-                okc = False
-                break
-            fixed.update(f)
-        if not okc:
-            continue
-        env = {v: np.array([fixed.get(v, init[v])]) for v in vars_}
-        memo = eng.evaluate(eng.sigma_bits(env, 1))
-        if int(eng.mode_of(memo, 1)[0, c]) == z:
+        if _calms(ab, comp, int(c), 0, {}, {}):
             return int(c)
     return -1
 
 
+def _calms(ab: Abstraction, comp: Any, c: int, ci: int, fixed: dict[str, Any],
+           memo: dict[tuple[Any, ...], list[dict[str, Any]] | None]) -> bool:
+    """Components ci.. reach fixed states under class c (for every combination of the upstream
+    fixed states), and every combination of fixed states reports the default mode under c."""
+    ctx = comp.ctx
+    comps: list[list[str]] = ctx["comps"]
+    if ci == len(comps):
+        eng = ctx["eng"]
+        env = {v: np.array([fixed.get(v, ctx["init"][v])]) for v in ctx["vars"]}
+        m = eng.evaluate(eng.sigma_bits(env, 1))
+        return int(eng.mode_of(m, 1)[0, c]) == ab.spec.modes.index(ab.spec.default_state)
+    anc = [v for a in ctx["ancestors"][ci] for v in comps[a]]
+    key = (ci, *[fixed[v] for v in anc])
+    if key not in memo:
+        memo[key] = _component_fixed(ab, comp, ci, comps[ci], c, fixed)
+    sinks = memo[key]
+    if sinks is None:
+        return False
+    return all(_calms(ab, comp, c, ci + 1, {**fixed, **f}, memo) for f in sinks)
+
+
 def _component_fixed(ab: Abstraction, comp: Any, ci: int, members: list[str], c: int,
-                     fixed: dict[str, Any]) -> dict[str, Any] | None:
-    """The single fixed state every state of component ci reaches under class c repeated, its
-    upstream components held at their fixed states (``fixed``); None if there is none."""
+                     fixed: dict[str, Any]) -> list[dict[str, Any]] | None:
+    """The fixed states (self-loops only) that every state of component ci reaches under class c
+    repeated, its upstream components held at their fixed states (``fixed``); None if some
+    run may cycle among other states (a cycle that only counts a counter down at its cap is
+    spurious)."""
     ctx = comp.ctx
     eng = ctx["eng"]
     vars_: list[str] = ctx["vars"]
@@ -366,23 +417,21 @@ def _component_fixed(ab: Abstraction, comp: Any, ci: int, members: list[str], c:
         else:
             dg.add_edge(a, b, tags={tag})
     sinks = [s for s in dg if set(dg.successors(s)) == {s}]
-    if len(sinks) != 1:
+    if not sinks:
         return None
-    f = sinks[0]
-    dg.remove_edge(f, f)
+    for f in sinks:
+        dg.remove_edge(f, f)
     for scc in nx.strongly_connected_components(dg):
         sub = dg.subgraph(scc)
         if sub.number_of_edges() == 0:
             continue
-        if f in scc:
-            return None
         # spurious iff every edge inside only counts some counter down while it sits at its cap
         tags = [d["tags"] for _a, _b, d in sub.edges(data=True)]
         common = set.intersection(*tags) - {""}
         if not common or any("" in t for t in tags):
             return None
-    # f must be reachable from everything: the only sink, every non-spurious cycle excluded
-    return {v: cg.decode(v, int(x)) for v, x in zip(members, f, strict=True)}
+    # every run ends in a sink: the sinks are the only terminal SCCs, other cycles are spurious
+    return [{v: cg.decode(v, int(x)) for v, x in zip(members, f, strict=True)} for f in sinks]
 
 
 def _encode(cg: Graph, v: str, x: Any) -> int:
@@ -392,3 +441,105 @@ def _encode(cg: Graph, v: str, x: Any) -> int:
     if dom and isinstance(dom[0], int) and not isinstance(dom[0], bool):
         return int(x)
     return int(np.argmin(np.abs(np.asarray(dom, dtype=float) - float(x))))
+
+
+def closed_cone(ab: Abstraction, comp: Any, comp_ids: set[int], caps: dict[str, int] | None = None,
+                max_states: int = 200_000) -> Graph | None:
+    """The components ``comp_ids`` and all their upstream components explored *jointly* (the
+    other variables at reset: nothing in the cone reads them). An upstream-closed set of
+    components depends on the inputs only, so this graph is the exact projection of the real
+    system onto the cone's variables (up to the counters' saturation, which over-approximates).
+    None when the cone is the whole state or too large."""
+    from .explore import _explore
+    ctx = comp.ctx
+    closed = set(comp_ids)
+    for c in comp_ids:
+        closed |= set(ctx["ancestors"][c])
+    if len(closed) == len(ctx["comps"]):
+        return None
+    caps = dict(ctx["caps"] if caps is None else caps)
+    key = (tuple(sorted(closed)), tuple(sorted(caps.items())))
+    cache = ctx.setdefault("cones", {})
+    if key not in cache:
+        members = {v for c in closed for v in ctx["comps"][c]}
+        others = [v for v in ctx["vars"] if v not in members]
+        cg = _explore(ab, [], max_states, caps, 1_000_000, False,
+                      free={v: [ctx["init"][v]] for v in others} if others else None)
+        cache[key] = None if cg.truncated or cg.omega_unsound else cg
+    out: Graph | None = cache[key]
+    return out
+
+
+def free_cone(ab: Abstraction, comp: Any, comp_ids: set[int], max_alts: int = 4_096,
+              max_states: int = 200_000) -> Graph | None:
+    """Like :func:`closed_cone`, but the *source* components (no upstream component) of the
+    closure are free: every tick any representative of their own exploration (one per
+    predicate valuation). An over-approximation of the cone's projection (sound for "never");
+    its paths prove something only once replayed from reset."""
+    from .explore import _explore
+    ctx = comp.ctx
+    closed = set(comp_ids)
+    for c in comp_ids:
+        closed |= set(ctx["ancestors"][c])
+    srcs = {c for c in closed if not ctx["ancestors"][c]}
+    joint = closed - srcs or closed
+    free_c = sorted(closed - joint)
+    key = ("free", tuple(sorted(joint)))
+    cache = ctx.setdefault("cones", {})
+    if key not in cache:
+        reps = ctx["reps"]
+        n_alt = int(np.prod([len(reps[c]) for c in free_c])) if free_c else 1
+        if n_alt > max_alts or len(joint) == len(ctx["comps"]):
+            cache[key] = None
+            return None
+        alts = list(itertools.product(*[reps[c] for c in free_c])) or [()]
+        members = {v for c in joint for v in ctx["comps"][c]}
+        others = [v for v in ctx["vars"] if v not in members]
+        free: dict[str, list[Any]] = {v: [] for v in others}
+        for combo in alts:
+            merged = {k: val for part in combo for k, val in part.items()}
+            for v in others:
+                free[v].append(merged.get(v, ctx["init"][v]))
+        cg = _explore(ab, [], max_states, dict(ctx["caps"]), 1_000_000, False, free=free if others else None)
+        cache[key] = None if cg.truncated or cg.omega_unsound else cg
+    out: Graph | None = cache[key]
+    return out
+
+
+def stmt_by_cone(ab: Abstraction, comp: Any, sid: int) -> tuple[str, list[int]]:
+    """Decide a statement on the upstream-closed cone of the components its condition reads:
+    ("live", classes from reset whose last tick runs it — replayed), ("dead", []) or ("unknown", [])."""
+    from .compose import _term_vars
+    ctx = comp.ctx
+    eng = ctx["eng"]
+    read = _term_vars(eng, eng.pcs[sid], set(ctx["vars"]))
+    cs = {ctx["comp_of"][v] for v in read}
+    fc = free_cone(ab, comp, cs)
+    if fc is not None:
+        if fc.stmt_node[sid] < 0:
+            return "dead", []
+        got = _replays(ab, fc, sid)
+        if got:
+            return "live", got
+    if sum(len(ctx["graphs"][c].keys) for c in cs) > 5_000:
+        return "unknown", []
+    cg = closed_cone(ab, comp, cs)
+    if cg is None:
+        return "unknown", []
+    if cg.stmt_node[sid] < 0:
+        return "dead", []
+    return ("live", _replays(ab, cg, sid)) if _replays(ab, cg, sid) else ("unknown", [])
+
+
+def _replays(ab: Abstraction, cg: Graph, sid: int) -> list[int]:
+    from .vec import step
+    classes = [c for _n, c in cg.path(int(cg.stmt_node[sid]))] + [int(cg.stmt_cls[sid])]
+    spec = ab.spec
+    st = {v.name: np.array([v.init]) for v in spec.variables}
+    ran = False
+    for c in classes:
+        inp = {k: np.array([v]) for k, v in ab.classes[c].inputs.items()}
+        res = step(spec, st, inp, cg.stmts)
+        st = {k: np.asarray(v) for k, v in res.post.items()}
+        ran = bool(res.ran[0, sid])
+    return classes if ran else []
