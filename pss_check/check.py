@@ -217,7 +217,7 @@ def _trace_of(g: Graph, ab: Abstraction, node: int, cls: int | None = None) -> l
 
 
 def _modes(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
-    from .reach import modes
+    from .reach import mode_by_cone, modes
     spec = g.spec
     unknown = False
     entered = []
@@ -231,6 +231,8 @@ def _modes(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> boo
             findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
                                     f"({st.title}) is never entered ({src})", st.loc,
                                     data={"state": st.name, "exact": not g.truncated}))
+        elif (wit := mode_by_cone(ab, comp, spec.modes.index(st.name))):
+            entered.append(f"{st.name} (first after at most {len(wit)} ticks, found on a cone, replayed)")
         else:
             unknown = True
             findings.append(Finding("warning", "unknown", f"operational state {st.name}: entered? unknown (not "
@@ -349,7 +351,13 @@ def _liveness(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> 
     lr = liveness(ab, g, comp)
     z = spec.default_state
     unknown = False
-    if lr.verdict == "traps":
+    if lr.verdict == "traps" and lr.trap_path:
+        trace = replay(spec, [dict(ab.classes[c].inputs) for c in lr.trap_path])
+        findings.append(Finding("warning", "no-return", f"reachable states from which {z} can never be reached "
+                                f"again (compositional: {lr.reason} cannot reach a tick of {z} in its component "
+                                "graph; reached for real, deeper than the exact search, by the ticks below)",
+                                spec.states[0].loc, ["reached by:", *trace_table(spec, trace)], {"count": -1}))
+    elif lr.verdict == "traps":
         b = min(lr.traps, key=lambda n: int(g.depth[n]))
         trace = _trace_of(g, ab, b)
         how = "" if not g.truncated else " (compositional: a component state that cannot reach a tick of " \
@@ -364,8 +372,7 @@ def _liveness(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> 
             calm = fmt_inputs(spec, ab.classes[lr.calm_class].inputs)
             det = [f"proof (compositional): repeating the input class {calm} "
                    "drives every component to a fixed state (upstream first; a counter only counting down at its "
-                   f"cap leaves it), and their product reports {z}",
-                   f"exact search: {lr.n_ok} of {g.n_states} explored states reach {z} in the explored graph"]
+                   f"cap leaves it), and their product reports {z}"]
         findings.append(Finding("note", "no-return", f"{z} is reachable again from every reachable state",
                                 spec.states[0].loc, det, data={"count": 0}))
     else:

@@ -78,6 +78,34 @@ def modes(g: Graph, comp: Any) -> list[tuple[str, int]]:
     return out
 
 
+def mode_by_cone(ab: Abstraction, comp: Any, m: int) -> list[int]:
+    """Classes from reset whose last tick reports mode m (an Apply of one of m's outputs found
+    on a cone, replayed), or []."""
+    from pss_spec.model import Apply
+    spec = ab.spec
+    if comp is None or not comp.ctx:
+        return []
+    name = spec.modes[m]
+    whole = closed_cone(ab, comp, set(range(len(comp.ctx["comps"]))))
+    if whole is not None and whole.modes_seen[m]:
+        e = np.nonzero(whole.mode == m)[0]
+        if len(e):
+            e0 = int(e[np.argmin(whole.depth[whole.src[e]])])
+            cls = [c for _n, c in whole.path(int(whole.src[e0]))] + [int(whole.cls[e0])]
+            res = run_classes(ab, cls)
+            if res is not None and int(res.mode[0]) == m:
+                return cls
+    g0 = comp.ctx["graphs"][0]
+    for sid, (s, _l) in enumerate(g0.stmts):
+        if isinstance(s, Apply) and spec.output_by_name[s.output].state == name:
+            st, cls = stmt_by_cone(ab, comp, sid)
+            if st == "live":
+                res = run_classes(ab, cls)
+                if res is not None and int(res.mode[0]) == m:
+                    return cls
+    return []
+
+
 @dataclass
 class CounterResult:
     counter: str
@@ -216,6 +244,7 @@ class LiveResult:
     traps: list[int] = field(default_factory=list)    # exact nodes proved traps (real, reachable)
     n_ok: int = 0                  # exact nodes that reach the default mode in the explored graph
     calm_class: int = -1           # all-return: repeating this class reaches the default mode
+    trap_path: list[int] = field(default_factory=list)  # traps found on a cone: classes from reset
     reason: str = ""
 
 
@@ -267,15 +296,19 @@ def _component_traps(comp: Any) -> list[np.ndarray]:
 
 
 def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = 64) -> LiveResult:
-    ok = _exact_ok(g)
     if not g.truncated:
+        ok = _exact_ok(g)
         bad = np.nonzero(~ok)[0]
         return LiveResult("traps" if len(bad) else "all-return", bad.tolist(), int(ok.sum()))
     if comp is None or not comp.ctx or not len(comp.default_rows):
-        return LiveResult("unknown", n_ok=int(ok.sum()),
-                          reason="exact search truncated and no compositional decomposition")
+        return LiveResult("unknown", n_ok=-1, reason="exact search truncated and no compositional decomposition")
     ctx = comp.ctx
     traps = _component_traps(comp)
+    if not any(t.any() for t in traps):
+        c = _calming_class(ab, comp, max_classes)
+        if c >= 0:
+            return LiveResult("all-return", n_ok=-1, calm_class=c)
+    ok = _exact_ok(g)
     real: list[int] = []
     for ci, tr in enumerate(traps):
         if not tr.any():
@@ -284,21 +317,37 @@ def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = 64) -> Liv
         cols = [g.var_names.index(v) for v in ctx["comps"][ci]]
         bad_keys = {tuple(r) for r in cg.codes[tr][:, cols].tolist()}
         cand = np.nonzero(~ok)[0]
-        hit = [int(n) for n, r in zip(cand.tolist(), g.codes[cand][:, cols].tolist(), strict=True)
-               if tuple(r) in bad_keys]
-        real += hit
+        real += [int(n) for n, r in zip(cand.tolist(), g.codes[cand][:, cols].tolist(), strict=True)
+                 if tuple(r) in bad_keys]
     if real:
         return LiveResult("traps", sorted(set(real)), int(ok.sum()))
-    if any(t.any() for t in traps):
-        return LiveResult("unknown", n_ok=int(ok.sum()),
-                          reason="a component has trap states, but no explored state projects onto one")
-    c = _calming_class(ab, comp, max_classes)
-    if c >= 0:
-        return LiveResult("all-return", n_ok=int(ok.sum()), calm_class=c)
+    for ci, tr in enumerate(traps):
+        if not tr.any():
+            continue
+        cone = closed_cone(ab, comp, {ci})
+        if cone is None:
+            continue
+        cg = ctx["graphs"][ci]
+        members = ctx["comps"][ci]
+        cols = [cone.var_names.index(v) for v in members]
+        bad_keys = {tuple(r) for r in cg.codes[tr][:, cols].tolist()}
+        hit = [n for n, r in enumerate(cone.codes[:, cols].tolist()) if tuple(r) in bad_keys]
+        if not hit:
+            continue
+        n0 = min(hit, key=lambda n: int(cone.depth[n]))
+        classes = [c for _n, c in cone.path(n0)]
+        res = run_classes(ab, classes)
+        if res is not None:
+            proj = tuple(_encode(cg, v, res.post[v][0].item()) for v in members)
+            if proj in bad_keys:
+                return LiveResult("traps", n_ok=int(ok.sum()), trap_path=classes,
+                                  reason=f"component {members} state {dict(zip(members, proj, strict=True))}")
     return LiveResult("unknown", n_ok=int(ok.sum()),
                       reason=f"{int(ok.sum())} of the {g.n_states} explored states reach "
-                      f"{g.spec.default_state} in the explored graph, no component state is a trap, "
-                      f"and no calming input class was found among the first {max_classes}")
+                      f"{g.spec.default_state} in the explored graph; "
+                      + ("a component has trap states, but no explored state projects onto one"
+                         if any(t.any() for t in traps) else
+                         f"no component state is a trap, and no calming input class among the first {max_classes}"))
 
 
 def _calming_class(ab: Abstraction, comp: Any, max_classes: int) -> int:
@@ -455,7 +504,7 @@ def closed_cone(ab: Abstraction, comp: Any, comp_ids: set[int], caps: dict[str, 
     closed = set(comp_ids)
     for c in comp_ids:
         closed |= set(ctx["ancestors"][c])
-    if len(closed) == len(ctx["comps"]):
+    if float(np.prod([float(len(ctx["graphs"][c].keys)) for c in closed])) > max_states:
         return None
     caps = dict(ctx["caps"] if caps is None else caps)
     key = (tuple(sorted(closed)), tuple(sorted(caps.items())))
@@ -521,8 +570,6 @@ def stmt_by_cone(ab: Abstraction, comp: Any, sid: int) -> tuple[str, list[int]]:
         got = _replays(ab, fc, sid)
         if got:
             return "live", got
-    if sum(len(ctx["graphs"][c].keys) for c in cs) > 5_000:
-        return "unknown", []
     cg = closed_cone(ab, comp, cs)
     if cg is None:
         return "unknown", []
@@ -531,15 +578,22 @@ def stmt_by_cone(ab: Abstraction, comp: Any, sid: int) -> tuple[str, list[int]]:
     return ("live", _replays(ab, cg, sid)) if _replays(ab, cg, sid) else ("unknown", [])
 
 
-def _replays(ab: Abstraction, cg: Graph, sid: int) -> list[int]:
-    from .vec import step
-    classes = [c for _n, c in cg.path(int(cg.stmt_node[sid]))] + [int(cg.stmt_cls[sid])]
+def run_classes(ab: Abstraction, classes: list[int]) -> Any:
+    """Replay classes from reset (numpy reference tick); the last tick's StepResult."""
+    from .vec import number_statements, step
     spec = ab.spec
+    stmts = number_statements(spec)
     st = {v.name: np.array([v.init]) for v in spec.variables}
-    ran = False
+    res = None
     for c in classes:
         inp = {k: np.array([v]) for k, v in ab.classes[c].inputs.items()}
-        res = step(spec, st, inp, cg.stmts)
+        res = step(spec, st, inp, stmts)
         st = {k: np.asarray(v) for k, v in res.post.items()}
-        ran = bool(res.ran[0, sid])
+    return res
+
+
+def _replays(ab: Abstraction, cg: Graph, sid: int) -> list[int]:
+    classes = [c for _n, c in cg.path(int(cg.stmt_node[sid]))] + [int(cg.stmt_cls[sid])]
+    res = run_classes(ab, classes)
+    ran = res is not None and bool(res.ran[0, sid])
     return classes if ran else []
