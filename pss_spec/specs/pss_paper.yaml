@@ -158,3 +158,44 @@ rules:
 
 failsafe:
   set: {throttle: 0, brake: P_failsafe, steer: 0, reverse: false}
+
+# pss.yaml's safety intentions over the paper's variables (checked by pss-check, issue 4);
+# `expect:` records the verdict found on this spec (see docs/check.md).
+properties:
+  - id: speed_limit
+    kind: invariant
+    description: Speed limit enforced while moving — at or above v_limit the output throttle is 0
+    expr: abs(v_lon) >= abs(v_limit) implies throttle == 0
+    expect: refuted
+  - id: edge_forces_reverse
+    kind: invariant
+    description: The boundary guard forces reverse with the edge brake
+    expr: mode == z5 implies (reverse and brake == P_edge and throttle == 0)
+  - id: stop_output
+    kind: invariant
+    description: The terminal stop brakes with P_stop, no throttle, in reverse
+    expr: mode == z4 implies (throttle == 0 and brake == P_stop and reverse)
+  - id: boost_bounded
+    kind: invariant
+    description: Boost bounded by T_boost (c1 counts the ticks of z3)
+    expr: boosting implies c1 <= T_boost
+  - id: recovery_bounded
+    kind: invariant
+    description: Recovery bounded by T_recover (c1 counts the ticks of z6)
+    expr: recovering implies c1 <= T_recover
+  - id: edge_leads_to_recovery
+    kind: response
+    description: Once the boundary guard brakes (z5), forced recovery (z6) follows within T_edge (4) ticks
+    trigger: mode == z5
+    expr: mode == z6
+    within: 4 ticks
+  - id: boost_and_brake
+    kind: reachable
+    description: The boost output together with the policy's brake (reachable in pss.yaml; here S6 leaves z3 before O3)
+    expr: mode == z3 and throttle == alpha_boost and brake > eps_f
+    expect: refuted
+  - id: stop_and_recovery
+    kind: reachable
+    description: The stop latch and the recovery latch active together (S4 clears the stop, S3 needs no recovery)
+    expr: stopping and recovering
+    expect: refuted
