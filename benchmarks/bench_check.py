@@ -22,6 +22,7 @@ import platform
 import re
 import resource
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -49,14 +50,24 @@ def resolve_spec(name: str) -> Path:
 
 
 def _run(cmd: list[str], cwd: Path, timeout: float) -> tuple[str, float, int | None]:
-    """(output, seconds, returncode or None on timeout); ``ru_maxrss`` is read by the caller."""
+    """(output, seconds, returncode or None on timeout); ``ru_maxrss`` is read by the caller.
+
+    On timeout the process gets SIGINT first (pan then prints its statistics so far), then
+    SIGKILL if it does not exit within 30 s.
+    """
     t = time.perf_counter()
+    p = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False)
-    except subprocess.TimeoutExpired as exc:
-        out = exc.stdout.decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
-        return out, time.perf_counter() - t, None
-    return p.stdout + p.stderr, time.perf_counter() - t, p.returncode
+        out, _ = p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGINT)
+        try:
+            out, _ = p.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out, _ = p.communicate()
+        return out or "", time.perf_counter() - t, None
+    return out or "", time.perf_counter() - t, p.returncode
 
 
 def parse_pan(out: str) -> dict[str, Any]:
@@ -106,8 +117,8 @@ def run_spin(pml: str, workdir: Path, timeout: float, memlim_mb: int, depth: int
     res["pan"] = " ".join(pan)
     res["pan_wall_seconds"] = round(s_pan, 3)
     res.update(parse_pan(out))
-    if rc is None:
-        return {**res, "status": "timeout", "stage": "pan"}
+    if rc is None:  # interrupted: the statistics are those reached so far
+        return {**res, "status": "timeout (partial: interrupted)", "stage": "pan"}
     if res["depth_exceeded"]:
         res["status"] = "depth-limit"
     elif res["out_of_memory"]:
@@ -193,6 +204,13 @@ def main(argv: list[str] | None = None) -> int:
         rec["ratio_time_spin_over_check"] = (sp["pan_seconds"] or sp["pan_wall_seconds"]) / max(t_exp, 1e-9)
         rec["ratio_memory_spin_over_check"] = (sp["memory_mb"] or 0) / max(pc["max_rss_mb"], 1e-9)
         rec["spin_transitions_per_check_edge"] = (sp["transitions"] or 0) / max(pc["transitions"], 1)
+    if sp.get("states") and pc["states"]:
+        # both may be cut off (budget / timeout): compare throughput on the same model
+        spin_s = sp.get("pan_seconds") or sp.get("pan_wall_seconds") or 0.0
+        rec["states_per_second"] = {"pss_check": pc["states"] / max(t_exp, 1e-9),
+                                    "spin": float(sp["states"]) / max(spin_s, 1e-9)}
+        rec["ratio_throughput_check_over_spin"] = (rec["states_per_second"]["pss_check"]
+                                                   / max(rec["states_per_second"]["spin"], 1e-9))
     if not args.no_cli:
         rec["pss_check_cli"] = run_pss_check_cli(spec_path, args.check_timeout)
 
@@ -209,6 +227,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ratio SPIN/pss-check: time {rec['ratio_time_spin_over_check']:.2f}, memory "
               f"{rec['ratio_memory_spin_over_check']:.2f}, transitions {rec['spin_transitions_per_check_edge']:.2f}; "
               f"same state count: {rec['same_states']}")
+    if "states_per_second" in rec:
+        r = rec["states_per_second"]
+        print(f"throughput (states/s): pss-check {r['pss_check']:.0f}, SPIN {r['spin']:.0f}; "
+              f"ratio pss-check/SPIN {rec['ratio_throughput_check_over_spin']:.1f}")
     if "pss_check_cli" in rec:
         c = rec["pss_check_cli"]
         print(f"pss-check --timings: {c['seconds']} s, exit {c['exit_code']} ({c['status']}) {c['timings']}")

@@ -120,7 +120,8 @@ def test_expected_traces(checked: tuple[Spec, Result]) -> None:
     lens = {v.prop.id: len(v.trace) for v in r.verdicts if v.trace}
     want = {"pss_released": {"speed_limit": 8, "boost_and_brake": 23, "recovery_returns_nominal": 35,
                              "stop_and_recovery": 8, "stop_latch_held": 2},
-            "pss_fixed": {"boost_and_brake": 23, "stop_and_recovery": 8}}.get(spec.name, {})
+            "pss_fixed": {"boost_and_brake": 23, "stop_and_recovery": 8},
+            "pss_paper": {"speed_limit": 5}}.get(spec.name, {})
     assert lens == want
 
 
