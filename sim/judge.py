@@ -61,7 +61,7 @@ class JudgeState:
     pos_err_m: np.ndarray
     orient_err_deg: np.ndarray
     time_s: np.ndarray
-    closest: np.ndarray
+    closest: np.ndarray  # index into the free slots, at the last frame the car was stopped (-1: never)
 
     @property
     def done(self) -> np.ndarray:
@@ -122,25 +122,34 @@ def judge_frame(
     finish(ob, Outcome.OUTBOUND)
     live &= ~ob
 
-    # goal check (reference 4.2)
-    ddx = x[:, None] - free_xy[..., 0]
-    ddy = y[:, None] - free_xy[..., 1]
-    d2 = ddx * ddx + ddy * ddy + cfg.z_offset_m**2
-    d2 = np.where(free_valid, d2, np.inf)
-    k = np.argmin(d2, axis=1)
-    rows = np.arange(x.shape[0])
-    dist = np.sqrt(d2[rows, k])
-    dx = np.abs(ddx[rows, k])
-    dy = np.abs(ddy[rows, k])
-    is_target = free_is_target[rows, k]
-    js.closest = np.where(live, k, js.closest)
-    theta = orientation_error_deg(yaw_deg)
+    # goal check (reference 4.2): the stop predicate gates everything after it, so the
+    # closest-slot search runs only for the lanes that are stopped this frame
     stopped = (ctrl_throttle == 0.0) & (speed_kmh < cfg.stop_speed_kmh) & ctrl_reverse
     not_stopped = live & ~stopped
     js.in_goal[not_stopped] = 0
     js.near_goal[not_stopped] = 0
     js.near_other[not_stopped] = 0
     live &= stopped
+    rows = np.nonzero(live)[0]
+    if rows.size == 0:
+        return
+    ddx = x[rows, None] - free_xy[rows, :, 0]
+    ddy = y[rows, None] - free_xy[rows, :, 1]
+    d2 = ddx * ddx + ddy * ddy + cfg.z_offset_m**2
+    d2 = np.where(free_valid[rows], d2, np.inf)
+    k = np.argmin(d2, axis=1)
+    sub = np.arange(rows.size)
+    n = x.shape[0]
+    dist = np.zeros(n)
+    dx = np.zeros(n)
+    dy = np.zeros(n)
+    dist[rows] = np.sqrt(d2[sub, k])
+    dx[rows] = np.abs(ddx[sub, k])
+    dy[rows] = np.abs(ddy[sub, k])
+    is_target = np.zeros(n, dtype=bool)
+    is_target[rows] = free_is_target[rows, k]
+    js.closest[rows] = k
+    theta = orientation_error_deg(yaw_deg)
     ok = (dx <= cfg.dx_ok_m) & (dy <= cfg.dy_ok_m) & (theta <= cfg.theta_ok_deg)
     js.in_goal += live & ok
     succ = live & (js.in_goal > cfg.confirm_frames)
