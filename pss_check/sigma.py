@@ -18,7 +18,7 @@ states by parsing their text (:func:`state_eval`), never with ``eval``.
 from __future__ import annotations
 
 import ast
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,51 +37,68 @@ _CMP = {ast.Lt: np.less, ast.LtE: np.less_equal, ast.Gt: np.greater, ast.GtE: np
         ast.Eq: np.equal, ast.NotEq: np.not_equal}
 
 
-def _ev(node: ast.AST, env: Mapping[str, Any]) -> Any:
+def _compile(node: ast.AST) -> Callable[[Mapping[str, Any]], Any]:
+    """A closure evaluating one parsed state expression on arrays (compiled once per text)."""
     if isinstance(node, ast.Expression):
-        return _ev(node.body, env)
+        return _compile(node.body)
     if isinstance(node, ast.Constant):
-        return node.value
+        value = node.value
+        return lambda env: value
     if isinstance(node, ast.Name):
-        return env[node.id]
+        name = node.id
+        return lambda env: env[name]
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-        return np.negative(_ev(node.operand, env))
+        f = _compile(node.operand)
+        return lambda env: np.negative(f(env))
     if isinstance(node, ast.BinOp):
-        a, b = _ev(node.left, env), _ev(node.right, env)
+        fa, fb = _compile(node.left), _compile(node.right)
         if isinstance(node.op, ast.Div):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return np.true_divide(a, b)
-        return _BIN[type(node.op)](a, b)
+            def div(env: Mapping[str, Any]) -> Any:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    return np.true_divide(fa(env), fb(env))
+            return div
+        op = _BIN[type(node.op)]
+        return lambda env: op(fa(env), fb(env))
     if isinstance(node, ast.Compare) and len(node.ops) == 1:
-        return _CMP[type(node.ops[0])](_ev(node.left, env), _ev(node.comparators[0], env))
+        fa, fb = _compile(node.left), _compile(node.comparators[0])
+        cmp = _CMP[type(node.ops[0])]
+        return lambda env: cmp(fa(env), fb(env))
     if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
-        args = [_ev(a, env) for a in node.args]
-        f = node.func.id
-        if f == "abs":
-            return np.abs(args[0])
-        if f == "min":
-            return np.where(args[1] < args[0], args[1], args[0])
-        if f == "max":
-            return np.where(args[1] > args[0], args[1], args[0])
-        if f == "sqrt":
-            with np.errstate(invalid="ignore"):
-                return np.sqrt(np.asarray(args[0], dtype=float))
-        if f == "sin":
-            return np.sin(np.radians(args[0]))
-        if f == "cos":
-            return np.cos(np.radians(args[0]))
+        fs = [_compile(a) for a in node.args]
+        fn = node.func.id
+        if fn == "abs":
+            return lambda env: np.abs(fs[0](env))
+        if fn == "min":
+            def vmin(env: Mapping[str, Any]) -> Any:
+                a, b = fs[0](env), fs[1](env)
+                return np.where(b < a, b, a)
+            return vmin
+        if fn == "max":
+            def vmax(env: Mapping[str, Any]) -> Any:
+                a, b = fs[0](env), fs[1](env)
+                return np.where(b > a, b, a)
+            return vmax
+        if fn == "sqrt":
+            def vsqrt(env: Mapping[str, Any]) -> Any:
+                with np.errstate(invalid="ignore"):
+                    return np.sqrt(np.asarray(fs[0](env), dtype=float))
+            return vsqrt
+        if fn == "sin":
+            return lambda env: np.sin(np.radians(fs[0](env)))
+        if fn == "cos":
+            return lambda env: np.cos(np.radians(fs[0](env)))
     raise ValueError(f"cannot evaluate state expression node {ast.dump(node)}")  # pragma: no cover
 
 
-_PARSED: dict[str, ast.AST] = {}
+_COMPILED: dict[str, Callable[[Mapping[str, Any]], Any]] = {}
 
 
 def state_eval(key: str, env: Mapping[str, Any]) -> Any:
     """Evaluate the text of a state expression (as built by the symbolic tick) on arrays."""
-    tree = _PARSED.get(key)
-    if tree is None:
-        tree = _PARSED[key] = ast.parse(key, mode="eval")
-    return _ev(tree, env)
+    f = _COMPILED.get(key)
+    if f is None:
+        f = _COMPILED[key] = _compile(ast.parse(key, mode="eval"))
+    return f(env)
 
 
 @dataclass
@@ -234,9 +251,8 @@ class SigmaEngine:
                     res[m] = leaf[1]
                 elif leaf[0] == "b":
                     res[m] = bit[m].astype(bool)
-                else:
-                    sub = {k: a[m] for k, a in env.items()}
-                    res[m] = np.broadcast_to(state_eval(str(leaf[1]), sub), (int(m.sum()),))
+                else:  # elementwise on every row, then keep the rows that take this leaf
+                    res[m] = np.broadcast_to(state_eval(str(leaf[1]), env), (n,))[m]
             post[v] = res
         return post
 
