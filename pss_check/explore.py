@@ -351,6 +351,9 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
         for b in eng.apply_ids[ia + 1:]:
             for (a2, ch) in eng.apply_expr:
                 if a2 == a and (b, ch) in eng.apply_expr:
+                    ea, eb = eng.apply_expr[(a, ch)], eng.apply_expr[(b, ch)]
+                    if isinstance(ea, Const) and isinstance(eb, Const) and ea.value == eb.value:
+                        continue  # the same constant: these two outputs can never conflict on ch
                     pairs.append((a, b, ch))
     modes_seen = np.zeros(len(spec.modes), dtype=bool)
     omega_unsound: list[str] = []
