@@ -64,7 +64,7 @@ def sarif(r: Result) -> dict[str, Any]:
                 "level": level[f.severity],
                 "message": {"text": f.message + ("\n" + "\n".join(f.details) if f.details else "")},
                 "locations": [{"physicalLocation": {
-                    "artifactLocation": {"uri": f.loc.file},
+                    "artifactLocation": _artifact(f.loc.file),
                     "region": {"startLine": max(f.loc.line, 1), "startColumn": max(f.loc.col, 1)}}}],
             } for f in r.findings],
         }],
@@ -94,3 +94,14 @@ def render(r: Result, fmt: str, timings: bool = False) -> str:
     if fmt == "sarif":
         return json.dumps(sarif(r), indent=2) + "\n"
     return junit(r)
+
+
+def _artifact(file: str) -> dict[str, str]:
+    """A SARIF artifact location: relative to the working directory (``%SRCROOT%``) when the
+    spec lies below it, as code-scanning expects, else the absolute file URI."""
+    path = Path(file).resolve()
+    try:
+        rel = path.relative_to(Path.cwd().resolve())
+    except ValueError:
+        return {"uri": path.as_uri()}
+    return {"uri": rel.as_posix(), "uriBaseId": "%SRCROOT%"}

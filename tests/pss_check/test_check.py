@@ -231,3 +231,12 @@ def test_sigma_successors_agree_with_numpy_tick():
         got = {k: res.post[k][0].item() for k in want}
         assert {k: min(got[k], g.caps.get(k, 10**9)) if k in g.caps else got[k] for k in got} == want
         assert int(res.mode[0]) == int(g.mode[e])
+
+
+def test_sarif_locations_are_relative_to_the_source_root(tiny_result, monkeypatch, tmp_path):
+    monkeypatch.chdir(TINY.parent.parent)
+    loc = sarif(tiny_result)["runs"][0]["results"][0]["locations"][0]["physicalLocation"]["artifactLocation"]
+    assert loc == {"uri": f"{TINY.parent.name}/{TINY.name}", "uriBaseId": "%SRCROOT%"}
+    monkeypatch.chdir(tmp_path)  # the spec is not below the working directory: absolute file URI
+    loc = sarif(tiny_result)["runs"][0]["results"][0]["locations"][0]["physicalLocation"]["artifactLocation"]
+    assert loc == {"uri": TINY.resolve().as_uri()}
