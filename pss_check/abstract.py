@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -43,7 +43,7 @@ from pss_spec.expr import (
     Not,
     walk,
 )
-from pss_spec.model import Apply, Assign, If, Spec, Stmt
+from pss_spec.model import Apply, Assign, If, Spec, Stmt, Variable
 
 from . import solver
 from .show import show
@@ -78,7 +78,8 @@ class Terms:
     def atom(self, k: int) -> int:
         return self._mk(("a", k), True)
 
-    def state(self, key: str) -> int:
+    def state(self, key: Expr) -> int:
+        """A state predicate: a boolean expression over the discrete state (see :func:`state_var`)."""
         return self._mk(("s", key), False)
 
     def not_(self, a: int) -> int:
@@ -153,10 +154,27 @@ class Terms:
 
 
 # A symbolic value: a guarded list of (guard term, leaf). Leaves:
-#   ("k", python value)   a constant          ("s", key)  a state expression (opaque)
-#   ("i", Expr)           an input expression ("b", term) a boolean term
+#   ("k", python value)   a constant          ("s", Expr)  a state expression
+#   ("i", Expr)           an input expression ("b", term)  a boolean term
+# State expressions (and state-predicate keys) are typed trees over state_var Names and
+# state_const Consts, built here with every position 0: equal trees from different rules are
+# equal (and hash equal), so hash-consing makes them one leaf / one predicate.
 Leaf = tuple[str, Any]
 Value = list[tuple[int, Leaf]]
+
+
+def state_var(v: Variable) -> Name:
+    """The pre-tick value of a discrete variable, as a state-expression leaf."""
+    return Name(v.name, kind="var", ty=v.type)
+
+
+def state_const(value: Any, like: Expr) -> Const:
+    """A constant operand of a state expression, typed like the spec operand it stands for.
+
+    ``text`` is the constant's ``repr``: 1, 1.0 and True compare equal in Python (so the
+    dataclasses would too) but are different constants of a state expression.
+    """
+    return Const(value, text=repr(value), ty=like.ty)
 
 
 @dataclass
@@ -203,7 +221,7 @@ class SymTick(ExprVisitor[Value]):
             return int(x)
         if t == "i":
             return self.atom(x)
-        return self.terms.state(str(x))
+        return self.terms.state(x)
 
     def to_bool(self, v: Value) -> int:
         r = FALSE
@@ -219,17 +237,25 @@ class SymTick(ExprVisitor[Value]):
             return Const(x, ty=like.ty)
         raise Unsupported("a boolean term inside arithmetic")  # pragma: no cover
 
-    def combine(self, a: Value, b: Value, node: Expr, op: Any, build: Any) -> Value:
+    def state_expr(self, leaf: Leaf, like: Expr) -> Expr:
+        """A state-expression operand: a state leaf's tree, or a constant typed like ``like``."""
+        return leaf[1] if leaf[0] == "s" else state_const(leaf[1], like)  # type: ignore[no-any-return]
+
+    def combine(self, a: Value, b: Value, node: Expr, sides: tuple[Expr, Expr], op: Any,
+                build: Callable[[Expr, Expr], Expr]) -> Value:
         out: Value = []
         for ga, la in a:
             for gb, lb in b:
                 g = self.terms.and_(ga, gb)
                 if g == FALSE:
                     continue
-                out.append((g, self.leaf2(la, lb, node, op, build)))
+                out.append((g, self.leaf2(la, lb, node, sides, op, build)))
         return self.merge(out)
 
-    def leaf2(self, la: Leaf, lb: Leaf, node: Expr, op: Any, build: Any) -> Leaf:
+    def leaf2(self, la: Leaf, lb: Leaf, node: Expr, sides: tuple[Expr, Expr], op: Any,
+              build: Callable[[Expr, Expr], Expr]) -> Leaf:
+        """Apply a binary operator (``op`` on constants, else ``build`` a node) to two leaves;
+        ``sides`` are the spec operands (they type the constants of a state expression)."""
         kinds = {la[0], lb[0]}
         if kinds <= {"k"}:
             return ("k", op(la[1], lb[1]))
@@ -238,20 +264,16 @@ class SymTick(ExprVisitor[Value]):
         if "s" in kinds and "i" in kinds:
             raise Unsupported(f"line {node.line}: '{show(node)}' mixes an input and the discrete state")
         if "s" in kinds:
-            sa = la[1] if la[0] == "s" else repr(la[1])
-            sb = lb[1] if lb[0] == "s" else repr(lb[1])
-            return ("s", build(sa, sb, None, None))
-        return ("i", build(None, None, self.leaf_expr(la, node), self.leaf_expr(lb, node)))
+            return ("s", build(self.state_expr(la, sides[0]), self.state_expr(lb, sides[1])))
+        return ("i", build(self.leaf_expr(la, node), self.leaf_expr(lb, node)))
 
-    def unary(self, a: Value, node: Expr, op: Any, build: Any) -> Value:
+    def unary(self, a: Value, node: Expr, op: Any, build: Callable[[Expr], Expr]) -> Value:
         out: Value = []
         for g, leaf in a:
             if leaf[0] == "k":
                 out.append((g, ("k", op(leaf[1]))))
-            elif leaf[0] == "s":
-                out.append((g, ("s", build(leaf[1], None))))
-            elif leaf[0] == "i":
-                out.append((g, ("i", build(None, leaf[1]))))
+            elif leaf[0] in ("s", "i"):
+                out.append((g, (leaf[0], build(leaf[1]))))
             else:
                 raise Unsupported(f"line {node.line}: boolean value used in arithmetic")
         return self.merge(out)
@@ -288,8 +310,7 @@ class SymTick(ExprVisitor[Value]):
         raise Unsupported(f"name kind {k}")  # pragma: no cover
 
     def visit_Neg(self, e: Neg) -> Value:
-        return self.unary(self.visit(e.operand), e, lambda x: -x,
-                          lambda s, i: f"(-{s})" if s is not None else Neg(i, ty=e.ty))
+        return self.unary(self.visit(e.operand), e, lambda x: -x, lambda x: Neg(x, ty=e.ty))
 
     def visit_Not(self, e: Not) -> Value:
         return self.boolv(self.terms.not_(self.to_bool(self.visit(e.operand))))
@@ -297,9 +318,8 @@ class SymTick(ExprVisitor[Value]):
     def visit_BinOp(self, e: BinOp) -> Value:
         from pss_spec.interp import safe_div
         ops = {"+": lambda a, b: a + b, "-": lambda a, b: a - b, "*": lambda a, b: a * b, "/": safe_div}
-        return self.combine(self.visit(e.lhs), self.visit(e.rhs), e, ops[e.op],
-                            lambda sa, sb, ia, ib: f"({sa}{e.op}{sb})" if sa is not None
-                            else BinOp(e.op, ia, ib, ty=e.ty))
+        return self.combine(self.visit(e.lhs), self.visit(e.rhs), e, (e.lhs, e.rhs), ops[e.op],
+                            lambda x, y: BinOp(e.op, x, y, ty=e.ty))
 
     def visit_Compare(self, e: Compare) -> Value:
         a, b = self.visit(e.lhs), self.visit(e.rhs)
@@ -316,8 +336,7 @@ class SymTick(ExprVisitor[Value]):
                 g = self.terms.and_(ga, gb)
                 if g == FALSE:
                     continue
-                leaf = self.leaf2(la, lb, e, cmp, lambda sa, sb, ia, ib: f"({sa}{e.op}{sb})" if sa is not None
-                                  else Compare(e.op, ia, ib, ty=BOOL))
+                leaf = self.leaf2(la, lb, e, (e.lhs, e.rhs), cmp, lambda x, y: Compare(e.op, x, y, ty=BOOL))
                 out = self.terms.or_(out, self.terms.and_(g, self.leaf_bool(leaf)))
         return self.boolv(out)
 
@@ -338,10 +357,9 @@ class SymTick(ExprVisitor[Value]):
                "sqrt": lambda v: math.sqrt(v) if v >= 0 else math.nan,
                "sin": lambda v: math.sin(math.radians(v)), "cos": lambda v: math.cos(math.radians(v))}[e.func]
         if len(vals) == 1:
-            return self.unary(vals[0], e, pyf, lambda s, i: f"{e.func}({s})" if s is not None
-                              else Call(e.func, (i,), ty=e.ty))
-        return self.combine(vals[0], vals[1], e, pyf, lambda sa, sb, ia, ib: f"{e.func}({sa},{sb})"
-                            if sa is not None else Call(e.func, (ia, ib), ty=e.ty))
+            return self.unary(vals[0], e, pyf, lambda x: Call(e.func, (x,), ty=e.ty))
+        return self.combine(vals[0], vals[1], e, (e.args[0], e.args[1]), pyf,
+                            lambda x, y: Call(e.func, (x, y), ty=e.ty))
 
     def visit_Cond(self, e: Cond) -> Value:
         c = self.to_bool(self.visit(e.cond))
@@ -353,8 +371,7 @@ class SymTick(ExprVisitor[Value]):
     def visit_Convert(self, e: Convert) -> Value:
         f = e.factor
         fac: Any = f.numerator if f.denominator == 1 else float(f)
-        return self.unary(self.visit(e.operand), e, lambda v: v * fac,
-                          lambda s, i: f"({s}*{fac})" if s is not None else Convert(i, f, ty=e.ty))
+        return self.unary(self.visit(e.operand), e, lambda v: v * fac, lambda x: Convert(x, f, ty=e.ty))
 
     # ---- statements ----------------------------------------------------------------
     def assign(self, store: dict[str, Value], name: str, new: Value, pc: int) -> None:
@@ -387,7 +404,7 @@ class SymTick(ExprVisitor[Value]):
     def execute(self) -> None:
         spec = self.spec
         for v in spec.variables:
-            leaf: Leaf = ("b", self.terms.state(v.name)) if v.type == BOOL else ("s", v.name)
+            leaf: Leaf = ("b", self.terms.state(state_var(v))) if v.type == BOOL else ("s", state_var(v))
             self.state[v.name] = [(TRUE, leaf)]
         self.pre = dict(self.state)
         for c in spec.commands:
@@ -479,7 +496,7 @@ def term_text(sym: SymTick, t: int) -> str:
     if n[0] == "a":
         return show(sym.atoms[n[1]])
     if n[0] == "s":
-        return str(n[1])
+        return show(n[1])
     if n[0] == "not":
         return f"not ({term_text(sym, n[1])})"
     return f"({term_text(sym, n[1])} and {term_text(sym, n[2])})"

@@ -16,7 +16,6 @@ from the exact BFS). Likewise a ``reachable`` query false on every product sigma
 
 from __future__ import annotations
 
-import ast
 import itertools
 import time
 from dataclasses import dataclass, field
@@ -24,6 +23,8 @@ from typing import Any
 
 import networkx as nx
 import numpy as np
+
+from pss_spec.expr import Expr, Name, walk
 
 from .abstract import Abstraction
 from .explore import _explore
@@ -53,8 +54,9 @@ class Compositional:
     default_rows: list[np.ndarray] = field(default_factory=list)
 
 
-def _names(key: str, var_names: set[str]) -> set[str]:
-    return {n.id for n in ast.walk(ast.parse(key, mode="eval")) if isinstance(n, ast.Name)} & var_names
+def _names(key: Expr, var_names: set[str]) -> set[str]:
+    """The state variables a state expression (or state-predicate key) reads."""
+    return {n.name for n in walk(key) if isinstance(n, Name) and n.kind == "var"} & var_names
 
 
 def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str, int],
@@ -76,8 +78,8 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
             if leaf[0] == "b":
                 stack.append(int(leaf[1]))
             elif leaf[0] == "s":
-                deps[v] |= _names(str(leaf[1]), vset)
-                value_reads[v] |= _names(str(leaf[1]), vset)
+                deps[v] |= _names(leaf[1], vset)
+                value_reads[v] |= _names(leaf[1], vset)
         seen: set[int] = set()
         while stack:
             t = stack.pop()
@@ -210,7 +212,7 @@ def _term_vars(eng: SigmaEngine, t: int, vset: set[str]) -> set[str]:
         seen.add(x)
         n = nodes[x]
         if n[0] == "s":
-            out |= _names(str(n[1]), vset)
+            out |= _names(n[1], vset)
         elif n[0] in ("not", "and"):
             stack.extend(int(c) for c in n[1:])
     return out

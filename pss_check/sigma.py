@@ -11,94 +11,32 @@ state: which guarded value of every variable the tick selects, and the mode. Eac
 stepped only with one representative class per group. Properties are decided per sigma: an
 invariant fails in a state iff some class violates it under the state's sigma.
 
-State expressions (``("s", key)`` leaves of the symbolic tick) are evaluated on arrays of
-states by parsing their text (:func:`state_eval`), never with ``eval``.
+State expressions (``("s", expr)`` leaves of the symbolic tick, and the state predicates) are
+typed :mod:`pss_spec.expr` trees over the state variables, evaluated on arrays of states by the
+numpy backend :class:`pss_check.vec.VecEval` (:func:`state_eval`).
 """
 
 from __future__ import annotations
 
-import ast
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from pss_spec.expr import BOOL
-from pss_spec.model import Apply, Assign, If
+from pss_spec.expr import BOOL, Expr
+from pss_spec.model import Apply, Assign, If, Spec
 
 from .abstract import Abstraction, eval_terms
 from .vec import VecEval, number_statements
 
 __all__ = ["SigmaEngine", "SigmaTables", "state_eval"]
 
-_BIN = {ast.Add: np.add, ast.Sub: np.subtract, ast.Mult: np.multiply}
-_CMP = {ast.Lt: np.less, ast.LtE: np.less_equal, ast.Gt: np.greater, ast.GtE: np.greater_equal,
-        ast.Eq: np.equal, ast.NotEq: np.not_equal}
 
-
-def _compile(node: ast.AST) -> Callable[[Mapping[str, Any]], Any]:
-    """A closure evaluating one parsed state expression on arrays (compiled once per text)."""
-    if isinstance(node, ast.Expression):
-        return _compile(node.body)
-    if isinstance(node, ast.Constant):
-        value = node.value
-        return lambda env: value
-    if isinstance(node, ast.Name):
-        name = node.id
-        return lambda env: env[name]
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-        f = _compile(node.operand)
-        return lambda env: np.negative(f(env))
-    if isinstance(node, ast.BinOp):
-        fa, fb = _compile(node.left), _compile(node.right)
-        if isinstance(node.op, ast.Div):
-            def div(env: Mapping[str, Any]) -> Any:
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    return np.true_divide(fa(env), fb(env))
-            return div
-        op = _BIN[type(node.op)]
-        return lambda env: op(fa(env), fb(env))
-    if isinstance(node, ast.Compare) and len(node.ops) == 1:
-        fa, fb = _compile(node.left), _compile(node.comparators[0])
-        cmp = _CMP[type(node.ops[0])]
-        return lambda env: cmp(fa(env), fb(env))
-    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
-        fs = [_compile(a) for a in node.args]
-        fn = node.func.id
-        if fn == "abs":
-            return lambda env: np.abs(fs[0](env))
-        if fn == "min":
-            def vmin(env: Mapping[str, Any]) -> Any:
-                a, b = fs[0](env), fs[1](env)
-                return np.where(b < a, b, a)
-            return vmin
-        if fn == "max":
-            def vmax(env: Mapping[str, Any]) -> Any:
-                a, b = fs[0](env), fs[1](env)
-                return np.where(b > a, b, a)
-            return vmax
-        if fn == "sqrt":
-            def vsqrt(env: Mapping[str, Any]) -> Any:
-                with np.errstate(invalid="ignore"):
-                    return np.sqrt(np.asarray(fs[0](env), dtype=float))
-            return vsqrt
-        if fn == "sin":
-            return lambda env: np.sin(np.radians(fs[0](env)))
-        if fn == "cos":
-            return lambda env: np.cos(np.radians(fs[0](env)))
-    raise ValueError(f"cannot evaluate state expression node {ast.dump(node)}")  # pragma: no cover
-
-
-_COMPILED: dict[str, Callable[[Mapping[str, Any]], Any]] = {}
-
-
-def state_eval(key: str, env: Mapping[str, Any]) -> Any:
-    """Evaluate the text of a state expression (as built by the symbolic tick) on arrays."""
-    f = _COMPILED.get(key)
-    if f is None:
-        f = _COMPILED[key] = _compile(ast.parse(key, mode="eval"))
-    return f(env)
+def state_eval(spec: Spec, key: Expr, env: Mapping[str, Any]) -> Any:
+    """Evaluate a state expression (as built by the symbolic tick) on arrays of states
+    (``env``: variable name -> values)."""
+    return VecEval(spec, state=dict(env)).visit(key)
 
 
 @dataclass
@@ -130,7 +68,7 @@ class SigmaEngine:
         self.props: list[tuple[str, int]] = [(pid, sym.prop_term(e)) for pid, e in props]
         nodes = terms.nodes
         self.pred_ids = [i for i, n in enumerate(nodes) if n[0] == "s"]
-        self.pred_keys = [str(nodes[i][1]) for i in self.pred_ids]
+        self.pred_keys: list[Expr] = [nodes[i][1] for i in self.pred_ids]
         # targets ------------------------------------------------------------------------
         self.leaves: dict[str, list[tuple[int, Any]]] = {v: list(sym.state[v]) for v in self.var_names}
         self.mode_leaves = [(g, spec.modes.index(str(leaf[1]))) for g, leaf in sym.mode]
@@ -188,8 +126,9 @@ class SigmaEngine:
     def sigma_bits(self, env: Mapping[str, np.ndarray], n: int) -> np.ndarray:
         """n x n_preds boolean matrix of the state predicates."""
         out = np.empty((n, len(self.pred_keys)), dtype=bool)
+        ev = VecEval(self.spec, state=dict(env))
         for j, k in enumerate(self.pred_keys):
-            out[:, j] = np.broadcast_to(np.asarray(state_eval(k, env), dtype=bool), (n,))
+            out[:, j] = np.broadcast_to(np.asarray(ev.visit(k), dtype=bool), (n,))
         return out
 
     # ---- one batch of new sigmas ----------------------------------------------------
@@ -237,6 +176,7 @@ class SigmaEngine:
         """Post-state values for rows (pre-state ``env``) with leaf codes ``codes`` (rows x vars)."""
         post: dict[str, np.ndarray] = {}
         n = codes.shape[0]
+        ev = VecEval(self.spec, state=dict(env))
         for j, v in enumerate(self.var_names):
             var = self.spec.variable_by_name[v]
             idx = codes[:, j] // 2
@@ -252,7 +192,7 @@ class SigmaEngine:
                 elif leaf[0] == "b":
                     res[m] = bit[m].astype(bool)
                 else:  # elementwise on every row, then keep the rows that take this leaf
-                    res[m] = np.broadcast_to(state_eval(str(leaf[1]), env), (n,))[m]
+                    res[m] = np.broadcast_to(ev.visit(leaf[1]), (n,))[m]
             post[v] = res
         return post
 
