@@ -9,13 +9,21 @@ derived signals are valid; the other lanes get the fail-safe command and keep th
 from __future__ import annotations
 
 import json
-import textwrap
 from pathlib import Path
 
 from pss_spec.expr import Name
 from pss_spec.model import Apply, Assign, If, Spec, Stmt
 
-from .emit import GENERATOR_VERSION, LINE_LENGTH, Names, Writer, clean, display_path, docstring, free_names, literal
+from .emit import (
+    GENERATOR_VERSION,
+    Names,
+    Writer,
+    display_path,
+    docstring,
+    free_names,
+    literal,
+    provenance,
+)
 from .npexpr import PREC_AND, NpExpr, paren
 
 __all__ = ["generate_batch"]
@@ -52,17 +60,7 @@ class _Batch:
 
     def header(self) -> None:
         s, w = self.spec, self.w
-        w('"""Batch (numpy) runtime of the PSS spec ' + f"'{s.name}' {s.version}" + ".")
-        w()
-        w("generated: edit the spec, not this file")
-        w(f"source:    {self.path}")
-        w(f"sha256:    {s.sha256}")
-        w(f"generator: pss_codegen {GENERATOR_VERSION}")
-        w()
-        desc = clean(s.description).replace("\\", "/").replace('"', "'")
-        if desc:
-            w.lines.extend(textwrap.wrap(desc, LINE_LENGTH - 4))
-            w()
+        provenance(w, s, self.path, "Batch (numpy) runtime")
         w("``BatchShield(n)`` steps n independent shields at once: lane i of every output equals")
         w("what the scalar ``Shield.step`` returns for element i of every input array (bit for bit).")
         w("``step(arrays)`` takes one array (or scalar, broadcast) per name in ``INPUTS``; a missing")

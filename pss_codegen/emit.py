@@ -228,3 +228,19 @@ def _wrap_code(pad: str, line: str) -> list[str]:
     out.append(inner + cur)
     out.append(f"{pad}){trailer}")
     return out
+
+
+def provenance(w: Writer, spec: Spec, path: str, title: str) -> None:
+    """The opening of a generated module's docstring: what it is, where it comes from (spec
+    path and sha256, generator version; no timestamp) and the spec's description."""
+    w('"""' + f"{title} of the PSS spec '{spec.name}' {spec.version}.")
+    w()
+    w("generated: edit the spec, not this file")
+    w(f"source:    {path}")
+    w(f"sha256:    {spec.sha256}")
+    w(f"generator: pss_codegen {GENERATOR_VERSION}")
+    w()
+    desc = clean(spec.description).replace("\\", "/").replace('"', "'")
+    if desc:
+        w.lines.extend(textwrap.wrap(desc, LINE_LENGTH - 4))
+        w()

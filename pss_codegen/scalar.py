@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import re
-import textwrap
 from pathlib import Path
 
 from pss_spec.expr import Cond, Expr, Name, walk
@@ -17,14 +16,13 @@ from pss_spec.model import Apply, Assign, If, Output, Spec, Stmt
 
 from .emit import (
     GENERATOR_VERSION,
-    LINE_LENGTH,
     Names,
     Writer,
-    clean,
     display_path,
     docstring,
     free_names,
     literal,
+    provenance,
     py_type,
 )
 from .pyexpr import PyExpr
@@ -90,17 +88,7 @@ class _Scalar:
     # ---- sections -------------------------------------------------------------------
     def header(self) -> None:
         s, w = self.spec, self.w
-        w('"""Scalar runtime of the PSS spec ' + f"'{s.name}' {s.version}" + '.')
-        w()
-        w("generated: edit the spec, not this file")
-        w(f"source:    {self.path}")
-        w(f"sha256:    {s.sha256}")
-        w(f"generator: pss_codegen {GENERATOR_VERSION}")
-        w()
-        desc = clean(s.description).replace("\\", "/").replace('"', "'")
-        if desc:
-            w.lines.extend(textwrap.wrap(desc, LINE_LENGTH - 4))
-            w()
+        provenance(w, s, self.path, "Scalar runtime")
         w("Behaviour of ``Shield.step(inputs)`` (the semantics of ``pss_spec.interp``):")
         w()
         w("* ``inputs`` must hold exactly the names in ``INPUTS``; a missing or unknown name raises")
