@@ -11,6 +11,7 @@ import numpy as np
 from sim.evaluate import EvalConfig, EvalRun, evaluate
 from sim.geometry import rect_corners
 from sim.judge import OUTCOMES
+from sim.shield import SCALAR_MODES
 from sim.vehicle import VehicleParams
 from sim.world import LotMap, Obstacles, load_lot
 
@@ -116,7 +117,7 @@ def plot_controls(run: EvalRun, lane: int, out: Path) -> Path:
     over = ((nom["throttle"] != cmd["throttle"]) | (nom["brake"] != cmd["brake"])
             | (nom["steer"] != cmd["steer"]) | (nom["reverse"] != cmd["reverse"]))
     fig, axes = plt.subplots(4, 1, figsize=(9, 8), sharex=True,
-                             gridspec_kw={"height_ratios": [3, 3, 1.5, 0.8]})
+                             gridspec_kw={"height_ratios": [3, 3, 1.5, 2]})
     series = [("throttle", "brake"), ("steer",), ("reverse",)]
     for ax, names in zip(axes[:3], series, strict=True):
         for nm in names:
@@ -127,8 +128,12 @@ def plot_controls(run: EvalRun, lane: int, out: Path) -> Path:
             ax.axvspan(ti, ti + 0.1, color="red", alpha=0.12, lw=0)
         ax.legend(loc="upper right", fontsize=7)
         ax.grid(alpha=0.3)
-    axes[3].scatter(t, np.zeros_like(t), c=mode, cmap="tab10", marker="|", s=200)
-    axes[3].set_yticks([])
+    # the shield's operational state per decision, named as in the spec (z1..z6, failsafe)
+    axes[3].step(t, mode, where="post", color="black", lw=1.2)
+    axes[3].scatter(t, mode, c=mode, cmap="tab10", vmin=0, vmax=9, s=6, zorder=3)
+    axes[3].set_yticks(range(len(SCALAR_MODES)), SCALAR_MODES, fontsize=7)
+    axes[3].set_ylim(-0.5, len(SCALAR_MODES) - 0.5)
+    axes[3].grid(alpha=0.3)
     axes[3].set_ylabel("mode")
     axes[3].set_xlabel("time in attempt [s] (red: shield override)")
     a = run.records[lane]
