@@ -139,6 +139,9 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = 2_
                              "depth": int(g.depth.max()), "saturated": {v: g.caps[v] for v, om in
                                                                      g.omega_nodes.items() if len(om)},
                              "truncated": g.truncated}
+    from .diagram import mode_transitions
+
+    stats["mode_transitions"] = mode_transitions(g)
     loc0 = _spec_loc(spec)
     t = time.perf_counter()
     if "reach" in only:

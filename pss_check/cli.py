@@ -1,5 +1,5 @@
 """``pss-check [SPEC] [--format text|json|sarif|junit] [--only ANALYSIS ...] [--timings]
-[--save-traces DIR] [--max-states N]``.
+[--save-traces DIR] [--max-states N] [--diagram FILE.svg]``.
 
 Exit codes: 0 no error-level finding; 1 error-level findings (a property refuted or an
 ``expect:`` not met); 2 invalid spec (printed as file:line:col) or bad usage; 3 some verdict
@@ -41,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                     "the compositional over-approximation")
     ap.add_argument("--timeout-ms", type=int, default=10_000, help="z3 timeout per query")
     ap.add_argument("-o", "--output", type=Path, help="write the report here instead of stdout")
+    ap.add_argument("--diagram", type=Path, metavar="FILE",
+                    help="draw the operational-state diagram (modes and the mode changes the exploration "
+                    "saw) to FILE (.svg or .png)")
     args = ap.parse_args(argv)
     try:
         spec = load(args.spec)
@@ -58,6 +61,13 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.write(text)
     if args.save_traces:
         write_traces(spec, result.verdicts, args.save_traces)
+    if args.diagram:
+        from .diagram import draw
+
+        st = result.stats
+        scope = (f"exact search to depth {st.get('depth')}" + (" (truncated)" if st.get("truncated") else ""))
+        draw(st.get("mode_transitions", {}), {s.name: s.title for s in spec.states}, args.diagram,
+             f"{spec.name}: mode changes seen in the {scope}")
     return result.exit_code
 
 
