@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -336,7 +337,8 @@ def agree(Shield: type, BatchShield: type, ticks: int = 400, n: int = 64) -> dic
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--json", metavar="PATH", help="write the figures as JSON here")
+    ap.add_argument("--json", metavar="PATH", default="results/bench_codegen.json",
+                    help="write the figures as JSON here (default results/bench_codegen.json)")
     ap.add_argument("--quick", action="store_true", help="fewer ticks and repeats (a smoke run)")
     args = ap.parse_args(argv)
     from pss_codegen.generated.pss import Shield
@@ -378,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
     print("baselines compute the same outputs as the generated code:", same)
     print("targets met:", ", ".join(f"{k}={v}" for k, v in result["targets_met"].items()))
     if args.json:
+        os.makedirs(os.path.dirname(args.json) or ".", exist_ok=True)
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(result, fh, indent=2, sort_keys=True)
             fh.write("\n")

@@ -103,7 +103,7 @@ def bench_highway(steps: int = 2000) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--out", default="out/bench_sim.json")
+    ap.add_argument("--out", default="results/bench_sim.json")
     ap.add_argument("--shield", default="default", help="spec for the shielded run, or none")
     args = ap.parse_args()
     res = {"machine": {"python": platform.python_version(), "cpu": platform.processor(),
