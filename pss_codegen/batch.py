@@ -8,20 +8,20 @@ derived signals are valid; the other lanes get the fail-safe command and keep th
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from pss_spec.expr import Name
 from pss_spec.model import Apply, Assign, If, Spec, Stmt
 
 from .emit import (
-    GENERATOR_VERSION,
     Names,
     Writer,
     display_path,
     docstring,
     free_names,
     literal,
+    module_constants,
+    parameters_and_names,
     provenance,
 )
 from .npexpr import PREC_AND, NpExpr, paren
@@ -83,23 +83,8 @@ class _Batch:
         w()
         w('__all__ = ["INPUTS", "MODES", "OUTPUTS", "PARAMETERS", "VARIABLES", "BatchShield", "InputNameError"]')
         w()
-        w(f"SPEC_NAME = {json.dumps(s.name)}")
-        w(f"SPEC_VERSION = {json.dumps(s.version)}")
-        w(f'SPEC_FILE = "{self.path}"')
-        w(f'SPEC_SHA256 = "{s.sha256}"')
-        w(f'GENERATOR = "pss_codegen {GENERATOR_VERSION}"')
-        w.blank()
-        w.section("parameters")
-        for p in s.parameters:
-            unit = "" if p.unit.dimensionless else f" [{p.unit}]"
-            w.comment(f"{p.description}{unit} ({self.base}:{p.loc.line})")
-            w(f"{self.names[p.name]} = {literal(p.value)}" + (f"  # {p.unit}" if unit else ""))
-        w.blank()
-        w.seq("INPUTS: tuple[str, ...] = ", [literal(i.name) for i in s.inputs])
-        w.seq("OUTPUTS: tuple[str, ...] = ", [literal(o) for o in [*s.commands, "mode", "failsafe"]])
-        w.seq("COMMANDS: tuple[str, ...] = ", [literal(c) for c in s.commands])
-        w.seq("MODES: tuple[str, ...] = ", [literal(m) for m in s.modes])
-        w.seq("VARIABLES: tuple[str, ...] = ", [literal(v.name) for v in s.variables])
+        module_constants(w, s, self.path)
+        parameters_and_names(w, s, self.names, self.base)
         w.seq("PARAMETERS: dict[str, float | int | bool] = ",
               [f'"{p.name}": {self.names[p.name]}' for p in s.parameters], 0, "{}")
         mdt = "np.int8" if len(s.modes) < 128 else "np.int16"

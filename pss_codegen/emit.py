@@ -5,6 +5,7 @@ Everything here is deterministic: the same spec text always yields the same byte
 
 from __future__ import annotations
 
+import json
 import keyword
 import math
 import textwrap
@@ -244,3 +245,29 @@ def provenance(w: Writer, spec: Spec, path: str, title: str) -> None:
     if desc:
         w.lines.extend(textwrap.wrap(desc, LINE_LENGTH - 4))
         w()
+
+
+def module_constants(w: Writer, spec: Spec, path: str) -> None:
+    """SPEC_NAME .. GENERATOR: the provenance of a generated module as constants."""
+    w(f"SPEC_NAME = {json.dumps(spec.name)}")
+    w(f"SPEC_VERSION = {json.dumps(spec.version)}")
+    w(f'SPEC_FILE = "{path}"')
+    w(f'SPEC_SHA256 = "{spec.sha256}"')
+    w(f'GENERATOR = "pss_codegen {GENERATOR_VERSION}"')
+
+
+def parameters_and_names(w: Writer, spec: Spec, names: Names, base: str) -> None:
+    """The parameters as named constants (units in comments, spec line), then the INPUTS,
+    OUTPUTS, COMMANDS, MODES and VARIABLES tuples shared by both runtimes."""
+    w.blank()
+    w.section("parameters")
+    for p in spec.parameters:
+        unit = "" if p.unit.dimensionless else f" [{p.unit}]"
+        w.comment(f"{p.description}{unit} ({base}:{p.loc.line})")
+        w(f"{names[p.name]} = {literal(p.value)}" + (f"  # {p.unit}" if unit else ""))
+    w.blank()
+    w.seq("INPUTS: tuple[str, ...] = ", [literal(i.name) for i in spec.inputs])
+    w.seq("OUTPUTS: tuple[str, ...] = ", [literal(o) for o in [*spec.commands, "mode", "failsafe"]])
+    w.seq("COMMANDS: tuple[str, ...] = ", [literal(c) for c in spec.commands])
+    w.seq("MODES: tuple[str, ...] = ", [literal(m) for m in spec.modes])
+    w.seq("VARIABLES: tuple[str, ...] = ", [literal(v.name) for v in spec.variables])

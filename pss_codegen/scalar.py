@@ -7,7 +7,6 @@ state is loaded at the start of a tick and stored at the end, so a fail-safe tic
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -15,13 +14,14 @@ from pss_spec.expr import Cond, Expr, Name, walk
 from pss_spec.model import Apply, Assign, If, Output, Spec, Stmt
 
 from .emit import (
-    GENERATOR_VERSION,
     Names,
     Writer,
     display_path,
     docstring,
     free_names,
     literal,
+    module_constants,
+    parameters_and_names,
     provenance,
     py_type,
 )
@@ -115,27 +115,12 @@ class _Scalar:
             w(f'"{n}",', 1)
         w("]")
         w()
-        w(f"SPEC_NAME = {json.dumps(s.name)}")
-        w(f"SPEC_VERSION = {json.dumps(s.version)}")
-        w(f'SPEC_FILE = "{self.path}"')
-        w(f'SPEC_SHA256 = "{s.sha256}"')
-        w(f'GENERATOR = "pss_codegen {GENERATOR_VERSION}"')
+        module_constants(w, s, self.path)
         w(f"TICK_S = {float(s.tick_s)!r}")
 
     def parameters(self) -> None:
         w, s = self.w, self.spec
-        w.blank()
-        w.section("parameters")
-        for p in s.parameters:
-            unit = "" if p.unit.dimensionless else f" [{p.unit}]"
-            w.comment(f"{p.description}{unit} ({self.base}:{p.loc.line})")
-            w(f"{self.names[p.name]} = {literal(p.value)}" + (f"  # {p.unit}" if unit else ""))
-        w.blank()
-        w.seq("INPUTS: tuple[str, ...] = ", [literal(i.name) for i in s.inputs])
-        w.seq("OUTPUTS: tuple[str, ...] = ", [literal(o) for o in [*s.commands, "mode", "failsafe"]])
-        w.seq("COMMANDS: tuple[str, ...] = ", [literal(c) for c in s.commands])
-        w.seq("MODES: tuple[str, ...] = ", [literal(m) for m in s.modes])
-        w.seq("VARIABLES: tuple[str, ...] = ", [literal(v.name) for v in s.variables])
+        parameters_and_names(w, s, self.names, self.base)
         w("PARAMETERS: Mapping[str, float | int | bool] = MappingProxyType({")
         for p in s.parameters:
             w(f'"{p.name}": {self.names[p.name]},', 1)
