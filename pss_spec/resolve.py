@@ -68,7 +68,6 @@ def _is_bare_zero(e: Expr) -> bool:
         and e.ty is not None
         and e.ty.numeric
         and e.value == 0
-        and getattr(e, "_bare", True)
         and e.unit == ""
         and e.ty.unit.dimensionless
     )
