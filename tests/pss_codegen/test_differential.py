@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 import pss_spec
@@ -66,7 +66,12 @@ def test_long_dwell_reaches_every_mode_of_the_default_spec() -> None:
     spec, mod = packaged(pss_spec.DEFAULT_SPEC)
     seen: set[str] = set()
 
-    @settings(max_examples=150, deadline=None, database=None, derandomize=True,
+    # A fixed seed, not derandomize: derandomized generation walks the choice tree from its
+    # simplest end and never builds the long conjunctive dwells z5 needs. The seed fixes the
+    # draws; the conftest fixes Hypothesis's constant pool, so the run is the same whatever
+    # other test modules were loaded first.
+    @seed(20261215)
+    @settings(max_examples=400, deadline=None, database=None, derandomize=False,
               suppress_health_check=list(HealthCheck))
     @given(input_traces(spec, invalid=True))
     def collect(trace: list[dict[str, object]]) -> None:

@@ -228,19 +228,21 @@ def _all_exprs(spec: Spec) -> list[Expr]:
     return out
 
 
-def interesting_values(spec: Spec) -> dict[str, list[Any]]:
+def interesting_values(spec: Spec, exprs: list[Expr] | None = None) -> dict[str, list[Any]]:
     """Per input: values at and next to every threshold the spec compares against.
 
     Thresholds are the parameter-only sides of comparisons (and every real parameter and
     literal), also divided and multiplied by every unit-conversion factor in the spec so that
     a threshold on a derived signal (speed in km/h) maps back onto its inputs (m/s).
+    With ``exprs``, only the thresholds of those expressions count (one guard's values).
     """
     factors = {Fraction(1)}
     thresholds: set[float] = {0.0}
-    for p in spec.parameters:
-        if isinstance(p.value, (int, float)) and not isinstance(p.value, bool):
-            thresholds.add(float(p.value))
-    for e in _all_exprs(spec):
+    if exprs is None:
+        for p in spec.parameters:
+            if isinstance(p.value, (int, float)) and not isinstance(p.value, bool):
+                thresholds.add(float(p.value))
+    for e in _all_exprs(spec) if exprs is None else exprs:
         for n in walk(e):
             if isinstance(n, Convert):
                 factors.add(n.factor)
@@ -302,6 +304,46 @@ def _bad_value(inp: Any) -> st.SearchStrategy[Any]:
     return st.sampled_from(bad)
 
 
+def _guard_inputs(spec: Spec) -> list[tuple[tuple[str, ...], tuple[Expr, ...]]]:
+    """Per guard (and per rule condition), the inputs it reads, through derived signals and
+    other guards (a command channel counts as the input of the same name: the nominal command),
+    with the expressions read on the way (whose thresholds are that guard's interesting values)."""
+    derived = {d.name: d.expr for d in spec.derived}
+    guards = {g.name: g.expr for g in spec.guards}
+    inputs = {i.name for i in spec.inputs}
+
+    def reads(e: Expr, seen: frozenset[str], exprs: list[Expr]) -> set[str]:
+        exprs.append(e)
+        out: set[str] = set()
+        for n in walk(e):
+            if not isinstance(n, Name) or n.name in seen:
+                continue
+            if n.kind in ("input", "raw", "channel") and n.name in inputs:
+                out.add(n.name)
+            elif n.kind == "derived" and n.name in derived:
+                out |= reads(derived[n.name], seen | {n.name}, exprs)
+            elif n.kind == "guard" and n.name in guards:
+                out |= reads(guards[n.name], seen | {n.name}, exprs)
+        return out
+
+    conds: list[Expr] = list(guards.values())
+    stack: list[Stmt] = [st_ for r in spec.rules for st_ in r.body]
+    while stack:
+        s = stack.pop()
+        if isinstance(s, If):
+            for cond, body in s.branches:
+                conds.append(cond)
+                stack.extend(body)
+            stack.extend(s.orelse)
+    found: dict[tuple[str, ...], tuple[Expr, ...]] = {}
+    for e in conds:
+        exprs: list[Expr] = []
+        names = tuple(sorted(reads(e, frozenset(), exprs)))
+        if names and names not in found:
+            found[names] = tuple(exprs)
+    return sorted(found.items(), key=lambda kv: kv[0])
+
+
 @st.composite
 def input_traces(draw: st.DrawFn, spec: Spec, max_segments: int = 8, invalid: bool = True,
                  max_dwell: int | None = None) -> list[dict[str, Any]]:
@@ -330,8 +372,22 @@ def input_traces(draw: st.DrawFn, spec: Spec, max_segments: int = 8, invalid: bo
 
     names = [i.name for i in spec.inputs]
     # a few inputs move; the others stay at a base value (quiet, or a threshold value)
-    cur = {i.name: quiet(i) if draw(st.integers(0, 3)) else draw(pick[i.name]) for i in spec.inputs}
-    active = draw(st.lists(st.sampled_from(names), min_size=1, max_size=min(5, len(names)), unique=True))
+    focus = _guard_inputs(spec)
+    focused = bool(focus) and draw(st.booleans())
+    # the resting inputs are quiet three times in four; when one guard is in focus, half of them
+    # (quiet values satisfy other guards: x == x_goal at 0 latches the stop and forces reverse)
+    quiet_odds = 1 if focused else 3
+    cur = {i.name: quiet(i) if draw(st.integers(0, quiet_odds)) else draw(pick[i.name]) for i in spec.inputs}
+    if focused:
+        # every input one guard reads moves together, on that guard's own thresholds, so
+        # conjunctions (u5: y, vy and reverse at once) come true for whole dwells, not by the
+        # luck of five independent picks among every threshold of the spec
+        names_in_focus, exprs_in_focus = draw(st.sampled_from(focus))
+        active = list(names_in_focus)
+        own = interesting_values(spec, list(exprs_in_focus))
+        pick = {**pick, **{n: st.sampled_from(own[n]) for n in active}}
+    else:
+        active = draw(st.lists(st.sampled_from(names), min_size=1, max_size=min(5, len(names)), unique=True))
     trace: list[dict[str, Any]] = []
     for _ in range(draw(st.integers(1, max_segments))):
         for name in draw(st.lists(st.sampled_from(active), min_size=1, max_size=3)):
