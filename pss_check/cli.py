@@ -1,5 +1,9 @@
 """``pss-check [SPEC] [--format text|json|sarif|junit] [--only ANALYSIS ...] [--timings]
-[--save-traces DIR] [--max-states N] [--diagram FILE.svg]``.
+[--save-traces DIR] [--max-states N] [--diagram FILE.svg] [--ablate NAME ...] [--set NAME=VALUE ...]``.
+
+``--ablate`` and ``--set`` transform the loaded spec before it is checked
+(:func:`pss_spec.ablate`, then :func:`pss_spec.with_parameters`; see docs/spec-language.md,
+"Transforming a spec").
 
 Exit codes: 0 no error-level finding; 1 error-level findings (a property refuted or an
 ``expect:`` not met); 2 invalid spec (printed as file:line:col) or bad usage; 3 some verdict
@@ -12,13 +16,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from pss_spec import DEFAULT_SPEC, SpecError, load
+from pss_spec import DEFAULT_SPEC, SpecError, ablate, load, with_parameters
 
 from .check import ANALYSES, run_check
 from .report import render
 from .traces import write_traces
 
-__all__ = ["main"]
+__all__ = ["main", "parse_assignments"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -26,6 +30,20 @@ class _Parser(argparse.ArgumentParser):
         self.print_usage(sys.stderr)
         print(f"pss-check: error: {message}", file=sys.stderr)
         raise SystemExit(2)
+
+
+def parse_assignments(items: list[str]) -> dict[str, str]:
+    """``["v_limit=5 km/h", ...]`` -> ``{"v_limit": "5 km/h"}``; ValueError without ``=`` or twice."""
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--set expects NAME=VALUE, not {item!r}")
+        if name in out:
+            raise ValueError(f"--set {name} given twice")
+        out[name] = value
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,9 +62,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--diagram", type=Path, metavar="FILE",
                     help="draw the operational-state diagram (modes and the mode changes the exploration "
                     "saw) to FILE (.svg or .png)")
+    ap.add_argument("--ablate", action="append", default=[], metavar="NAME",
+                    help="remove an ablation set (target_alignment, speed_limit, geofencing) or one element "
+                    "(rule:ID, guard:NAME, output:NAME, property:ID) before checking; repeatable")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="set_params",
+                    help="set a parameter before checking, with its unit (v_limit='5 km/h'); repeatable")
     args = ap.parse_args(argv)
     try:
-        spec = load(args.spec)
+        values = parse_assignments(args.set_params)
+    except ValueError as exc:
+        ap.error(str(exc))
+    try:
+        spec = with_parameters(ablate(load(args.spec), args.ablate, origin="--ablate"), values, origin="--set")
     except SpecError as exc:
         print(str(exc), file=sys.stderr)
         return 2

@@ -1,7 +1,8 @@
 """pss_spec: the PSS spec language — load a YAML spec into a typed, immutable model.
 
 Public API: :func:`load`, :data:`DEFAULT_SPEC`, :data:`PAPER_SPEC`, :class:`SpecError`,
-:class:`Interpreter` (the reference semantics), and the model types in :mod:`pss_spec.model`.
+:class:`Interpreter` (the reference semantics), the model types in :mod:`pss_spec.model`, and
+the spec transformations :func:`ablate` / :func:`with_parameters` (:mod:`pss_spec.transform`).
 """
 
 from __future__ import annotations
@@ -12,8 +13,10 @@ from .errors import Diagnostic, SpecError, SpecLimitError, SpecSyntaxError, Spec
 from .interp import InputNameError, Interpreter
 from .loader import FORMAT_VERSION, load
 from .model import Spec
+from .transform import ABLATION_SETS, ablate, with_parameters
 
 __all__ = [
+    "ABLATION_SETS",
     "DEFAULT_SPEC",
     "FIXED_SPEC",
     "FORMAT_VERSION",
@@ -27,7 +30,9 @@ __all__ = [
     "SpecLimitError",
     "SpecSyntaxError",
     "SpecTypeError",
+    "ablate",
     "load",
+    "with_parameters",
 ]
 
 SPECS_DIR = Path(__file__).resolve().parent / "specs"

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["BACKGROUND", "TARGET", "VEHICLE", "BevConfig", "render_bev", "world_to_ego"]
+__all__ = ["BACKGROUND", "TARGET", "VEHICLE", "BevConfig", "paint_rects", "render_bev", "world_to_ego"]
 
 BACKGROUND, VEHICLE, TARGET = 0, 1, 2
 
@@ -38,7 +38,7 @@ def world_to_ego(x, y, yaw, px, py):
     return dx * c + dy * s, -dx * s + dy * c
 
 
-def _paint(out, rect, *, valid, value, cfg: BevConfig) -> None:
+def paint_rects(out, rect, *, valid, value, cfg: BevConfig) -> None:
     """Paint rectangles (rx, ry, ryaw, hl, hw) in the ego frame, (B, K), into `out`."""
     rx, ry, ryaw, hl, hw = rect
     h = cfg.half_extent_m
@@ -79,11 +79,11 @@ def render_bev(ego_x, ego_y, ego_yaw, veh, target_xy, *, target_yaw,
         ex, ey, eyaw = ego_x[sl, None], ego_y[sl, None], ego_yaw[sl, None]
         rx, ry = world_to_ego(ex, ey, eyaw, cx[sl], cy[sl])
         o = out[sl]
-        _paint(o, (rx, ry, vyaw[sl] - eyaw, np.maximum(hl[sl], cfg.min_side_m / 2),
+        paint_rects(o, (rx, ry, vyaw[sl] - eyaw, np.maximum(hl[sl], cfg.min_side_m / 2),
                    np.maximum(hw[sl], cfg.min_side_m / 2)), valid=valid[sl], value=VEHICLE, cfg=cfg)
         tx, ty = world_to_ego(ex, ey, eyaw, target_xy[sl, 0:1], target_xy[sl, 1:2])
         ones = np.ones_like(tx, dtype=bool)
-        _paint(o, (tx, ty, np.asarray(target_yaw)[sl, None] - eyaw,
+        paint_rects(o, (tx, ty, np.asarray(target_yaw)[sl, None] - eyaw,
                    np.full_like(tx, cfg.target_half_along_m),
                    np.full_like(tx, cfg.target_half_across_m)), valid=ones, value=TARGET, cfg=cfg)
         out[sl] = o

@@ -58,6 +58,22 @@ def _eval_config(args: argparse.Namespace) -> EvalConfig:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     factory = load_policy_factory(args.policy)
+    if args.checkpoint is not None or args.faults is not None:
+        if args.policy != "transformer":
+            raise UsageError("--checkpoint and --faults apply to --policy transformer only")
+        if args.checkpoint is not None and not Path(args.checkpoint).is_file():
+            raise UsageError(f"--checkpoint: no such file: {args.checkpoint}")
+        if args.faults is not None:
+            from policy.faults import fault_config
+
+            try:
+                fault_config(args.faults)
+            except ValueError as exc:
+                raise UsageError(f"--faults: {exc}") from exc
+        base = factory
+
+        def factory() -> BatchPolicy:
+            return base(faults=args.faults, seed=args.seed, checkpoint=args.checkpoint)  # type: ignore[call-arg]
     cfg = _eval_config(args)
     t0 = time.perf_counter()
     run = evaluate(factory, cfg, record_traj=args.save_traj)
@@ -106,6 +122,10 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     ev = sub.add_parser("eval", help="run the reference evaluation protocol")
     ev.add_argument("--policy", default="expert", help="expert | transformer | module:factory")
+    ev.add_argument("--checkpoint", default=None,
+                    help="transformer weights (safetensors); default: the shipped bev_small")
+    ev.add_argument("--faults", default=None,
+                    help="transformer perception faults, e.g. target_drift or mask_loss_edge+phantom_target")
     ev.add_argument("--shield", default="none", help="spec path, 'default', or 'none'")
     ev.add_argument("--rounds", type=int, default=4)
     ev.add_argument("--tasks", type=int, default=None, help="first N target slots only")

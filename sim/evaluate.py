@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -25,7 +26,7 @@ class EvalConfig:
     tasks: int | None = None  # first n tasks only (tests); None = all 16
     attempts_per_slot: int | None = None  # None = the lot's 6
     poses: tuple[int, ...] | None = None  # keep only these pose indices (tests)
-    shield: str | None = None  # spec path, "default", or None for no shield
+    shield: Any = None  # spec path, "default", a loaded pss_spec.Spec, or None for no shield
     reset_shield_per_attempt: bool = False
     lamp_posts: bool = True
     curbs: bool = True

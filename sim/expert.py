@@ -30,6 +30,12 @@ class ExpertConfig:
     decel_plan_mps2: float = 0.6
     stop_tol_m: float = 0.12  # a run counts as completed this close to its end
     predict_s: float = 2.5 / 30.0  # one tick old input + half of the 3-tick hold
+    # the human expert's command grid (reference 5.2): the policy learns from these values
+    throttle_max: float = 0.5
+    throttle_step: float = 0.05
+    brake_step: float = 0.2  # brake in {0, 0.2, ..., 1.0}
+    steer_max: float = 0.7
+    steer_step: float = 0.1
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
@@ -134,12 +140,17 @@ class ExpertPolicy:
         wrong_way = v * pdir < -0.02
         err = v_ref - speed
         cmd = new_commands(li.size)
-        throttle = np.clip(0.12 + 0.8 * err, 0.0, 0.6)
+        throttle = np.clip(0.12 + 0.8 * err, 0.0, c.throttle_max)
         throttle = np.where(err < -0.15, 0.0, throttle)
         brake = np.where(err < -0.15, np.clip(-0.8 * err, 0.1, 0.8), 0.0)
         hard = stop | wrong_way
+        # on the human grid (reference 5.2): throttle in 0.05 steps up to 0.5 (the keyboard
+        # ramps by 0.05), brake in 0.2 steps, steer rounded to 0.1 within +-0.7
+        throttle = np.minimum(np.round(throttle / c.throttle_step) * c.throttle_step, c.throttle_max)
+        brake = np.where(brake > 0, np.maximum(np.round(brake / c.brake_step), 1.0) * c.brake_step, 0.0)
+        steer = np.clip(np.round(steer / c.steer_step) * c.steer_step, -c.steer_max, c.steer_max)
         cmd["throttle"] = np.where(hard, 0.0, throttle)
-        cmd["brake"] = np.where(hard, 1.0, brake)
+        cmd["brake"] = np.where(hard, 1.0, np.minimum(brake, 1.0))
         cmd["steer"] = np.where(self.finished[li], 0.0, steer)
         cmd["reverse"] = np.where(self.finished[li], True, pdir < 0)
         return cmd

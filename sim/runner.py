@@ -6,6 +6,10 @@ Per agent step s of an attempt (evaluator frame s + 1):
      the observation saved one tick earlier (policy, then shield); otherwise hold the command;
   3. judge frame on the current state with the control that acted during this tick;
   4. save the observation for the next iteration.
+
+An optional `on_decide(loop, lanes, nominal, command)` hook sees every decision after the
+shield (the nominal and the applied commands of the deciding lanes; `loop.mode`, `loop.s`,
+`loop.obs_prev` and `loop.shield` as they stand then); it only reads, so results are unchanged.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ from sim.judge import JudgeConfig, JudgeState, judge_frame, new_judge
 from sim.shield import ShieldAdapter
 from sim.vehicle import VehicleParams, new_commands, new_states, step, velocity_world
 
-__all__ = ["BatchLoop", "BatchPolicy", "BatchResult", "SimConfig", "run_batch"]
+__all__ = ["BatchLoop", "BatchPolicy", "BatchResult", "DecideHook", "SimConfig", "run_batch"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +57,10 @@ class BatchResult:
     decisions: list[dict[str, np.ndarray]] | None = None  # per decision step, if recorded
 
 
+#: `on_decide(loop, lanes, nominal, command)`: called after each decision (see the module docstring)
+DecideHook = Callable[["BatchLoop", np.ndarray, np.ndarray, np.ndarray], None]
+
+
 def _observe(st, p: VehicleParams, world: BatchWorld, s: int) -> Observation:
     vx, vy = velocity_world(st, p)
     return Observation(world, s, st["x"].copy(), st["y"].copy(), np.rad2deg(st["yaw"]),
@@ -73,8 +81,10 @@ class BatchLoop:
     gymnasium env) can supply the nominal command between `begin` and `end`."""
 
     def __init__(self, world: BatchWorld, shield: ShieldAdapter | None = None,
-                 cfg: SimConfig | None = None, *, record_traj: bool = False) -> None:
+                 cfg: SimConfig | None = None, *, record_traj: bool = False,
+                 on_decide: DecideHook | None = None) -> None:
         self.world, self.shield, self.cfg = world, shield, cfg or SimConfig()
+        self.on_decide = on_decide
         n = world.n
         self.st = new_states(n)
         _teleport(self.st, world, np.ones(n, bool))
@@ -127,6 +137,8 @@ class BatchLoop:
             self.held_differs[lanes] = _differs(shielded[lanes], nominal)
         self.held = cmd
         self.applied = cmd.copy()
+        if self.on_decide is not None:
+            self.on_decide(self, lanes, nominal, cmd[lanes])
         return cmd[lanes]
 
     def end(self) -> None:
@@ -158,9 +170,10 @@ def run_batch(
     record_traj: bool = False,
     record_decisions: bool = False,
     on_tick: Callable[[int, int], None] | None = None,
+    on_decide: DecideHook | None = None,
 ) -> BatchResult:
     """Run every lane of `world` from its start pose to the judge's verdict."""
-    loop = BatchLoop(world, shield, cfg, record_traj=record_traj)
+    loop = BatchLoop(world, shield, cfg, record_traj=record_traj, on_decide=on_decide)
     decisions: list[dict[str, np.ndarray]] = []
     policy.reset(world, np.arange(world.n))
     while not loop.finished:

@@ -43,10 +43,14 @@ def resolve_spec(spec: str) -> str:
 
 
 class ShieldAdapter:
-    """N shield lanes behind one `step(inputs) -> (command, mode, failsafe)` call."""
+    """N shield lanes behind one `step(inputs) -> (command, mode, failsafe)` call.
 
-    def __init__(self, spec: str, n: int, backend: str = "auto") -> None:
-        self.spec_path = resolve_spec(spec)
+    `spec` is a spec path, 'default', or a loaded (possibly transformed) `pss_spec.Spec`.
+    """
+
+    def __init__(self, spec: str | Any, n: int, backend: str = "auto") -> None:
+        spec_obj = None if isinstance(spec, str) else spec
+        self.spec_path = resolve_spec(spec) if spec_obj is None else str(getattr(spec_obj, "file", "<spec>"))
         self.n = n
         self._batch: Any = None
         self._scalar: list[Any] = []
@@ -56,7 +60,7 @@ class ShieldAdapter:
             try:
                 import pss_codegen
 
-                mod = pss_codegen.build(self.spec_path)
+                mod = pss_codegen.build(self.spec_path) if spec_obj is None else _built(spec_obj)
                 self._batch = mod.BatchShield(n)
                 self.modes: tuple[str, ...] = tuple(mod.BatchShield.MODES)
                 self.backend = "codegen"
@@ -66,8 +70,8 @@ class ShieldAdapter:
             try:
                 import pss_spec
 
-                spec_obj = pss_spec.load(self.spec_path)
-                self._scalar = [pss_spec.Interpreter(spec_obj) for _ in range(n)]
+                loaded = pss_spec.load(self.spec_path) if spec_obj is None else spec_obj
+                self._scalar = [pss_spec.Interpreter(loaded) for _ in range(n)]
                 self.modes = SCALAR_MODES
                 self.backend = "interpreter"
             except (ImportError, AttributeError) as exc:
@@ -75,6 +79,28 @@ class ShieldAdapter:
         if not self.backend:
             raise ShieldUnavailable("no shield runtime importable: " + "; ".join(errors))
         self.reset()
+
+    @property
+    def variables(self) -> tuple[str, ...]:
+        """Names of the discrete state variables, in the spec's order."""
+        if self._batch is not None:
+            return tuple(self._batch.VARIABLES)
+        return tuple(self._scalar[0].snapshot()) if self._scalar else ()
+
+    def snapshot(self) -> dict[str, np.ndarray]:
+        """A copy of every lane's discrete state: one array of n lanes per variable."""
+        if self._batch is not None:
+            return dict(self._batch.snapshot())
+        snaps = [sh.snapshot() for sh in self._scalar]
+        return {v: np.array([sn[v] for sn in snaps]) for v in self.variables}
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Set every lane's discrete state (arrays of n lanes, or scalars for all lanes)."""
+        if self._batch is not None:
+            self._batch.restore(snapshot)
+            return
+        for i, sh in enumerate(self._scalar):
+            sh.restore({v: _scalar(np.broadcast_to(np.asarray(a), (self.n,))[i]) for v, a in snapshot.items()})
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Reset the lanes in `mask` (all lanes when None)."""
@@ -112,6 +138,19 @@ class ShieldAdapter:
             mode[i] = self._mode_index(out["mode"])
             fs[i] = bool(out.get("failsafe", False))
         return cmd, mode, fs
+
+
+_BUILT: dict[str, Any] = {}
+
+
+def _built(spec: Any) -> Any:
+    """`pss_codegen.build(spec)` for a loaded Spec, once per spec content (its sha256)."""
+    key = f"{spec.name}:{spec.sha256}"
+    if key not in _BUILT:
+        import pss_codegen
+
+        _BUILT[key] = pss_codegen.build(spec)
+    return _BUILT[key]
 
 
 def _scalar(v: Any) -> Any:

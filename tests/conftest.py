@@ -25,7 +25,7 @@ settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True
 settings.register_profile("dev", deadline=None, print_blob=True)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci" if os.environ.get("CI") else "dev"))
 
-PROJECT_PACKAGES = ("pss_spec", "pss_codegen", "pss_check", "sim", "policy")
+PROJECT_PACKAGES = ("pss_spec", "pss_codegen", "pss_check", "sim", "policy", "pss_eval")
 # modules that need an optional extra; skipped (not an error) when it is missing
 OPTIONAL_ROOTS = ("torch", "safetensors", "efficientnet_pytorch", "ray")
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-PACKAGES = ["pss_spec", "pss_codegen", "pss_check", "sim", "policy"]
+PACKAGES = ["pss_spec", "pss_codegen", "pss_check", "sim", "policy", "pss_eval"]
 
 
 @pytest.mark.parametrize("name", PACKAGES)

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ["pss_spec", "pss_codegen", "pss_check", "sim", "policy"]
+PACKAGES = ["pss_spec", "pss_codegen", "pss_check", "sim", "policy", "pss_eval"]
 BEGIN, END = "<!-- module-map:begin -->", "<!-- module-map:end -->"
 
 

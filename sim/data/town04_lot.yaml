@@ -55,12 +55,18 @@ static_vehicles:
     - {name: vehicle.carlamotors.carlacola,   kind: truck, length_m: 5.20, width_m: 2.61}
     - {name: vehicle.tesla.cybertruck,        kind: truck, length_m: 6.27, width_m: 2.39}
 # ASSUMED static obstacles (no coordinates exist in the reference code; reference 1.5).
+# Lamp posts (docs/sim.md, "Lamp posts"): the papers show posts near 2-9 and 3-9 and a car
+# hitting one while reversing into 3-9; the data-generation comment has one post shadow fall on
+# 3-8 and, with the mirrored sun azimuth, on 3-10, so the post stands on slot 9's centre line.
+# Each post is in the middle of the ~2.1 m strip behind its row, on the slot-9 axis: a car that
+# reverses past the slot end touches it after 1.23-1.28 m, before the parked car of the next row
+# (>= 2.0 m), while a correctly parked car keeps that 1.2 m of clearance.
 lamp_posts:                         # square posts, side 0.3 m, in the strip behind the rows
   enabled: true
   side_m: 0.3
   positions_m:
-    - {near: "2-9", x: 294.70, y: -209.015}   # between rows 1 and 2, between slots 9 and 10
-    - {near: "3-9", x: 276.25, y: -209.015}   # between rows 3 and 4, between slots 9 and 10
+    - {near: "2-9", x: 294.70, y: -210.73}    # between rows 1 and 2, behind slot 2-9's centre
+    - {near: "3-9", x: 276.25, y: -210.73}    # between rows 3 and 4, behind slot 3-9's centre
 curbs:                              # sidewalk edge at the low-y end, open where the aisle is
   enabled: true
   y_edge_m: -240.5                  # curb face (high-y side)

@@ -8,7 +8,7 @@ import pytest
 from sim.evaluate import EvalConfig, evaluate
 from sim.expert import ExpertPolicy
 from sim.judge import Outcome
-from sim.shield import ShieldAdapter, ShieldUnavailable
+from sim.shield import SCALAR_MODES, ShieldAdapter, ShieldUnavailable
 
 # the expert plans with rsplan (to be declared in pyproject); skip loudly until it is
 RSPLAN = pytest.importorskip("rsplan", reason="rsplan not installed: pip install rsplan")
@@ -61,7 +61,12 @@ def test_backends_agree():
 def test_expert_with_shield_parks(reset):
     _adapter(1)
     run = evaluate(ExpertPolicy, EvalConfig(rounds=1, tasks=3, poses=(0, 4), shield="default",
-                                            reset_shield_per_attempt=reset, progress=False))
+                                            reset_shield_per_attempt=reset, progress=False),
+                   record_decisions=True)
     assert run.mode == ("batch" if reset else "sequential")
     assert all(r.outcome == Outcome.TARGET_SUCCESS for r in run.records)
-    assert all(r.overrides > 0 for r in run.records)  # at least the gear rule fires
+    # the gear rule (R0, z3) fires on every attempt's first decision; its throttle 0.5 equals the
+    # expert's own first command (the human grid's maximum), so it need not count as an override
+    z3 = SCALAR_MODES.index("z3")
+    firsts = [res.decisions[0]["mode"] for res in run.results]
+    assert all((m == z3).all() for m in firsts)

@@ -1,0 +1,114 @@
+"""Benchmark: the Transformer policy's decision latency and closed-loop evaluation time.
+
+    python benchmarks/bench_policy.py [--json PATH] [--repeat N] [--threads 2] [--no-e2e] [--closed-loop]
+
+Rows (median over --repeat after a warm-up, torch on --threads CPU threads):
+* AIT — the paper's average inference time: wall time of one ``predict`` at batch 1 (bev_small);
+  target <= 10 ms;
+* bev_small per-sample time at batch 384 (one decision tick of the whole protocol); target <= 1 ms;
+* the whole decision at batch 384 as the simulator runs it (raster rendering + predict +
+  tracking), per sample;
+* e2e_parking forward at batch 1 (4 cameras, for reference; not a target);
+* with --closed-loop: the 384-attempt protocol without shield, wall time; target <= 300 s.
+Prints a table and writes JSON (default: results/bench_policy.json).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def _median_s(fn, repeat: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _small_batch(b: int) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(0)
+    return {"raster": (torch.rand(b, 2, 64, 64, generator=g) < 0.2).float(),
+            "target_point": torch.randn(b, 3, generator=g) * 4, "ego_motion": torch.randn(b, 1, 3, generator=g),
+            "target_noise": torch.randint(-4, 5, (b, 2), generator=g)}
+
+
+def main() -> None:
+    warnings.filterwarnings("ignore")
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--json", default="results/bench_policy.json")
+    ap.add_argument("--repeat", type=int, default=10)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--no-e2e", action="store_true", help="skip the camera model")
+    ap.add_argument("--closed-loop", action="store_true", help="also time the 384-attempt protocol")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    from policy.sim_policy import load_model
+
+    model = load_model()
+    rows = []
+    d1 = _small_batch(1)
+    ait = _median_s(lambda: model.predict(d1), args.repeat)
+    rows.append({"row": "AIT: bev_small predict, batch 1", "value_ms": 1e3 * ait, "target_ms": 10.0})
+    d384 = _small_batch(384)
+    t384 = _median_s(lambda: model.predict(d384), max(3, args.repeat // 3))
+    rows.append({"row": "bev_small predict, batch 384, per sample", "value_ms": 1e3 * t384 / 384, "target_ms": 1.0})
+
+    from policy.sim_policy import TransformerPolicy
+    from sim.batch import BatchWorld
+    from sim.protocol import protocol
+    from sim.runner import _observe
+    from sim.vehicle import VehicleParams, new_states
+    from sim.world import load_lot
+
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    world = BatchWorld.build(lot, protocol(lot, 4))
+    st = new_states(world.n)
+    st["x"], st["y"], st["yaw"] = world.start[:, 0], world.start[:, 1], world.start[:, 2]
+    obs = _observe(st, VehicleParams(), world, 30)
+    pol = TransformerPolicy(model, seed=0, threads=args.threads)
+    lanes = np.arange(world.n)
+    pol.reset(world, lanes)
+    tdec = _median_s(lambda: pol.act(obs, lanes), max(3, args.repeat // 3))
+    rows.append({"row": "decision (raster + predict + tracking), batch 384, per sample",
+                 "value_ms": 1e3 * tdec / 384, "target_ms": None})
+    if not args.no_e2e:
+        from policy import build_model
+        from policy.camera import default_extrinsics, default_intrinsics
+
+        e2e = build_model("e2e_parking").eval()
+        de = {"image": torch.randn(1, 4, 3, 256, 256), "intrinsics": default_intrinsics()[None],
+              "extrinsics": default_extrinsics()[None], "target_point": torch.tensor([[3.0, -2.0, 90.0]]),
+              "ego_motion": torch.zeros(1, 1, 3)}
+        te = _median_s(lambda: e2e.predict(de), max(2, args.repeat // 5))
+        rows.append({"row": "e2e_parking predict, batch 1 (reference)", "value_ms": 1e3 * te, "target_ms": None})
+    if args.closed_loop:
+        from policy.sim_policy import make_policy
+        from sim.evaluate import EvalConfig, evaluate
+
+        t0 = time.perf_counter()
+        run = evaluate(lambda: make_policy(seed=0), EvalConfig(rounds=4, shield=None, progress=True))
+        rows.append({"row": f"closed loop, {len(run.records)} attempts, no shield", "value_ms":
+                     1e3 * (time.perf_counter() - t0), "target_ms": 300_000.0})
+    print(f"{'row':<66} {'ms':>10} {'target':>8}")
+    for r in rows:
+        tgt = "" if r["target_ms"] is None else f"{r['target_ms']:.0f}"
+        print(f"{r['row']:<66} {r['value_ms']:>10.3f} {tgt:>8}")
+    out = Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"benchmark": "policy", "threads": args.threads, "rows": rows}, indent=2) + "\n")
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,138 @@
+"""DAgger (Ross et al. 2011) beyond the paper: the simulator's expert labels the states the
+trained policy visits, the labels join the demonstrations, and the policy is fine-tuned.
+
+Each iteration drives the current policy (closed loop, with its own target tracking) on fresh
+training-split attempts (even slots, seeds not used before), while an :class:`ExpertPolicy`
+tracks its plan on the same observations and supplies the label of every decision. A sample is
+made for every decision with three more decisions after it, whatever the episode's outcome (the
+failing states are the point); its target input is the ground-truth point, as in the
+demonstrations. The new shards are written next to copies of the old ones, and the model is
+fine-tuned on all of them with the training recipe (policy.train) from the current weights.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from policy.bev_input import render_inputs
+from policy.tokenizer import FUTURE_FRAMES, target_sequence
+
+__all__ = ["DaggerConfig", "dagger"]
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    data: str = "out/policy-data"
+    checkpoint: str = "out/policy-train/best.safetensors"
+    out: str = "out/policy-dagger"
+    rounds: int = 1
+    attempts_per_slot: int = 6
+    epochs: int = 2
+    batch: int = 32
+    seed: int = 7
+    layout_seed: int = 3000  # layouts never used by gen-data (1000+) or evaluation (0..15)
+    max_steps_per_epoch: int | None = None  # tests: a few fine-tuning steps only
+    hint_jitter_m: float = 1.5  # as the shipped model's fine-tuning (policy.train.TrainConfig)
+    start_repeat: int = 3
+    threads: int = 1
+
+
+class _Labelled:
+    """Drive with the policy, record the expert's command on the same observation."""
+
+    def __init__(self, policy, expert) -> None:
+        self.policy, self.expert = policy, expert
+        self.rows: list[dict[str, np.ndarray]] = []
+
+    def reset(self, world, lanes: np.ndarray) -> None:
+        self.policy.reset(world, lanes)
+        self.expert.reset(world, lanes)
+
+    def act(self, obs, lanes: np.ndarray) -> np.ndarray:
+        label = self.expert.act(obs, lanes)
+        cmd = self.policy.act(obs, lanes)
+        self.rows.append({"lane": np.asarray(lanes).copy(), "x": obs.x[lanes], "y": obs.y[lanes],
+                          "yaw": obs.yaw[lanes], "ego_motion": obs.ego_motion[lanes],
+                          "target_point": obs.target_point[lanes], "label": label.copy()})
+        return cmd
+
+
+def _samples(rows: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    by_lane: dict[int, list[tuple[int, dict[str, np.ndarray]]]] = {}
+    for r in rows:
+        for j, lane in enumerate(r["lane"]):
+            by_lane.setdefault(int(lane), []).append((j, r))
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("lane", "x", "y", "yaw", "ego_motion", "target_point",
+                                                          "future")}
+    for lane, seq in sorted(by_lane.items()):
+        cmd = np.array([[r["label"][f][j] for f in ("throttle", "brake", "steer", "reverse")] for j, r in seq],
+                       dtype=np.float32)
+        for t in range(len(seq) - FUTURE_FRAMES + 1):
+            j, r = seq[t]
+            cols["lane"].append(np.int64(lane))
+            for k in ("x", "y", "yaw"):
+                cols[k].append(np.float64(r[k][j]))
+            cols["ego_motion"].append(np.asarray(r["ego_motion"][j], np.float32))
+            cols["target_point"].append(np.asarray(r["target_point"][j], np.float32))
+            cols["future"].append(cmd[t:t + FUTURE_FRAMES])
+    return {k: np.stack(v) for k, v in cols.items() if v}
+
+
+def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
+    from policy.sim_policy import TransformerPolicy, load_model
+    from policy.train import TrainConfig, train
+    from sim.batch import BatchWorld
+    from sim.expert import ExpertPolicy
+    from sim.judge import Outcome
+    from sim.record import training_attempts
+    from sim.runner import run_batch
+    from sim.world import load_lot
+
+    out = Path(cfg.out)
+    data_out = out / "data"
+    data_out.mkdir(parents=True, exist_ok=True)
+    src = Path(cfg.data)
+    manifest = json.loads((src / "manifest.json").read_text())
+    for sh in manifest["shards"]:
+        shutil.copyfile(src / sh["file"], data_out / sh["file"])
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    checkpoint = cfg.checkpoint
+    history: list[dict[str, object]] = []
+    for it in range(cfg.rounds):
+        model = load_model(checkpoint)
+        attempts = training_attempts(lot, 1, cfg.attempts_per_slot, cfg.layout_seed + 100 * it)
+        world = BatchWorld.build(lot, attempts)
+        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), ExpertPolicy())
+        res = run_batch(world, drv)
+        tsr = float(np.mean(res.judge.outcome == Outcome.TARGET_SUCCESS))
+        s = _samples(drv.rows)
+        raster, label = render_inputs(world, s["x"], s["y"], np.deg2rad(s["yaw"]), s["lane"],
+                                      size_px=model.cfg.bev_size_px, res_m=model.cfg.bev_res_m)
+        fut = s["future"]
+        path = data_out / f"train-dagger{it:02d}.npz"
+        np.savez_compressed(path, raster=np.packbits(raster, axis=-1), label=label, ego_motion=s["ego_motion"],
+                            target_point=s["target_point"],
+                            gt_control=target_sequence(fut[..., 0], fut[..., 1], fut[..., 2], fut[..., 3] > 0.5),
+                            future=fut, episode=s["lane"] + 200000 + 1000 * it)
+        manifest["shards"].append({"split": "train", "file": path.name, "samples": int(fut.shape[0]),
+                                   "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})
+        manifest["samples"]["train"] = int(manifest["samples"]["train"]) + int(fut.shape[0])
+        (data_out / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        run_dir = out / f"iter{it:02d}"
+        summary = train(TrainConfig(data=str(data_out), out=str(run_dir), epochs=cfg.epochs, batch=cfg.batch,
+                                    val_batches=60, init=checkpoint, seed=cfg.seed + it,
+                                    max_steps_per_epoch=cfg.max_steps_per_epoch, hint_jitter_m=cfg.hint_jitter_m,
+                                    start_repeat=cfg.start_repeat, threads=cfg.threads),
+                        progress=progress)
+        checkpoint = str(run_dir / "best.safetensors")
+        history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
+                        "val": summary["val"], "checkpoint": checkpoint})
+    result = {"config": cfg.__dict__, "history": history, "final": checkpoint}
+    (out / "dagger.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result

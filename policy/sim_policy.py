@@ -1,0 +1,157 @@
+"""The Transformer policy in the simulator's closed loop: a batched ``sim.runner.BatchPolicy``.
+
+One forward pass per decision tick for all deciding lanes: render the obstacle raster at each
+lane's pose (policy.bev_input), build the target channel at the lane's *tracked* target point
+with the reference's integer noise, decode [BOS, a, s, r] greedily, detokenise, and track the
+target for the next decision from the predicted segmentation (reference 7.4 steps 6, 11, 12):
+the ground-truth point only on an attempt's first decision, the centroid of class 2 one decision
+late and not motion-compensated, the previous point kept when nothing is predicted.
+
+Randomness: the target noise (unseeded in the reference, so rounds differ) and any perception
+fault draw from one generator per attempt, seeded by (seed, round, task, pose): a run is
+reproducible and rounds still differ.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policy.bev_input import render_inputs
+from policy.faults import FaultConfig, apply_raster_faults, fault_config
+from policy.model import ParkingModel
+from policy.target import draw_target_noise, track_target
+from policy.tokenizer import detokenize
+
+__all__ = ["DEFAULT_CHECKPOINT", "TransformerPolicy", "make_policy"]
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "bev_small.safetensors"
+
+
+class TransformerPolicy:
+    """``act(obs, lanes) -> COMMAND_DTYPE`` with the model's own target tracking."""
+
+    def __init__(self, model: ParkingModel, *, faults: FaultConfig | None = None, seed: int = 0,
+                 threads: int | None = 2, target: str = "tracked") -> None:
+        """``target``: "tracked" (the reference: the model's own segmentation after the first
+        decision) or "ground_truth" (every decision; reference 9.9's alternative, a diagnostic)."""
+        if target not in ("tracked", "ground_truth"):
+            raise ValueError(f"target must be 'tracked' or 'ground_truth', not {target!r}")
+        self.target = target
+        if model.cfg.input != "raster":
+            raise ValueError("the simulator feeds a BEV raster; the camera model needs CARLA images")
+        self.model = model.eval()
+        self.cfg = model.cfg
+        self.faults = faults or FaultConfig()
+        self.seed = seed
+        if threads is not None:
+            torch.set_num_threads(threads)
+        self.last_infer_s = 0.0
+
+    # -- BatchPolicy -----------------------------------------------------------------------------
+    def reset(self, world, lanes: np.ndarray) -> None:
+        n = world.n
+        if getattr(self, "_n", None) != n:
+            self._n = n
+            self.tracked = np.zeros((n, 2))
+            self.first = np.ones(n, dtype=bool)
+            self.rngs: list[np.random.Generator] = [np.random.default_rng(0)] * n
+            self.drift = np.zeros((n, 2))
+            self.phantom = np.zeros(n, dtype=bool)
+            self.found = np.zeros(n, dtype=bool)
+        for i in np.asarray(lanes, dtype=np.int64):
+            a = world.attempts[int(i)]
+            self.rngs[int(i)] = np.random.default_rng([self.seed, a.round, a.task, a.pose, a.target_index])
+            self.tracked[i] = 0.0
+            self.first[i] = True
+            self.drift[i] = 0.0
+            self.phantom[i] = False
+
+    def act(self, obs, lanes: np.ndarray) -> np.ndarray:
+        from sim.vehicle import new_commands
+
+        li = np.asarray(lanes, dtype=np.int64)
+        cfg, fcfg = self.cfg, self.faults
+        yaw = np.deg2rad(obs.yaw[li])
+        raster, _ = render_inputs(obs.world, obs.x[li], obs.y[li], yaw, li, size_px=cfg.bev_size_px,
+                                  res_m=cfg.bev_res_m, with_label=False)
+        rngs = [self.rngs[int(i)] for i in li]
+        raster = apply_raster_faults(raster, fcfg, rngs)
+        gt = obs.target_point[li][:, :2]
+        use_gt = self.first[li] | (self.target == "ground_truth")
+        point = np.where(use_gt[:, None], gt, self.tracked[li])
+        point = self._point_faults(obs, li, point, rngs)
+        noise = np.concatenate([draw_target_noise(r, 1) for r in rngs]) if li.size else np.zeros((0, 2), np.int64)
+        data = {"raster": torch.from_numpy(raster).to(torch.float32),
+                "target_point": torch.from_numpy(point.astype(np.float32)),
+                "target_noise": torch.from_numpy(noise),
+                "ego_motion": torch.from_numpy(obs.ego_motion[li].astype(np.float32))[:, None, :]}
+        t0 = time.perf_counter()
+        seq, seg = self.model.predict(data)
+        self.last_infer_s = time.perf_counter() - t0
+        tracked, found = track_target(seg, self.tracked[li], cfg.bev_res_m)
+        if fcfg.mask_loss_edge:
+            lost = (obs.y[li] < fcfg.edge_y_m) & np.array([r.random() < fcfg.p_loss for r in rngs], dtype=bool)
+            tracked = np.where(lost[:, None], point, tracked)
+            found = found & ~lost
+        # a lane whose first decision found nothing keeps the ground-truth point it was given
+        self.tracked[li] = np.where(found[:, None], tracked, point)
+        self.found[li] = found
+        self.first[li] = False
+        sig = detokenize(seq[:, 1:4].numpy())
+        cmd = new_commands(li.size)
+        for k in ("throttle", "brake", "steer", "reverse"):
+            cmd[k] = sig[k]
+        return cmd
+
+    def _point_faults(self, obs, li: np.ndarray, point: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
+        fcfg = self.faults
+        if fcfg.target_drift:
+            step = np.stack([r.normal(0.0, fcfg.drift_step_m, 2) for r in rngs]) if li.size else np.zeros((0, 2))
+            self.drift[li] += np.where(self.first[li, None], 0.0, step)
+            point = point + self.drift[li]
+        if fcfg.phantom_target:
+            near = obs.y[li] < fcfg.edge_y_m
+            jump = np.array([r.random() < fcfg.p_phantom for r in rngs], dtype=bool)
+            self.phantom[li] = near & (self.phantom[li] | (jump & ~self.first[li]))
+            if self.phantom[li].any():
+                from sim.bev import world_to_ego
+
+                px = obs.world.target_xy[li, 0]
+                py = np.full(li.size, fcfg.slot_x1_y_m - fcfg.phantom_offset_m)
+                ex, ey = world_to_ego(obs.x[li], obs.y[li], np.deg2rad(obs.yaw[li]), px, py)
+                point = np.where(self.phantom[li, None], np.stack([ex, ey], axis=1), point)
+        return point
+
+
+def load_model(path: str | Path | None = None) -> ParkingModel:
+    """A ``bev_small`` (or any raster config) model from a safetensors file with its config."""
+    import json
+
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    from policy.config import ModelConfig
+
+    p = Path(path) if path is not None else DEFAULT_CHECKPOINT
+    if not p.is_file():
+        raise FileNotFoundError(f"policy checkpoint not found: {p}")
+    with safe_open(str(p), framework="pt") as fh:
+        meta = fh.metadata() or {}
+    if "config" not in meta:
+        raise ValueError(f"{p}: no model config in the safetensors metadata")
+    raw = json.loads(meta["config"])
+    for k in ("encoder_widths", "motion_hidden", "seg_weights"):
+        raw[k] = tuple(raw[k])
+    model = ParkingModel(ModelConfig(**raw))
+    model.load_state_dict(load_file(str(p)), strict=True)
+    return model.eval()
+
+
+def make_policy(faults: str | None = None, seed: int = 0, checkpoint: str | Path | None = None,
+                target: str = "tracked") -> TransformerPolicy:
+    """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` call."""
+    return TransformerPolicy(load_model(checkpoint), faults=fault_config(faults), seed=seed, target=target)

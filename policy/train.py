@@ -1,0 +1,244 @@
+"""Training (reference 7.1, 7.5): control CE + weighted segmentation CE, Adam, cosine schedule.
+
+* loss = CE over the 14 decoder positions vs ``gt[:, 1:]`` (PAD ignored) + CE of the segmentation
+  with class weights [1, 2, 2]; no depth loss (no cameras);
+* Adam (0.9, 0.999), learning rate 7.5e-5, weight decay 1e-4, batch 16, cosine annealing with
+  T_max = epochs stepped per epoch; seeds fixed (torch 42 like Lightning's seed_everything(42),
+  the target-channel noise from its own generator);
+* validation as the reference: SmoothL1 on the detokenised signed acceleration (brake negative)
+  and steer, CE on reverse with the probabilities summed over tokens < 101 vs >= 101, plus the
+  segmentation CE; the sum is ``val_loss``, the checkpoint monitor;
+* ``last.pt`` (model, optimiser, schedule, RNG states, epoch) after every epoch for ``--resume``;
+  ``best.safetensors`` (+ ``best.json``: config, epoch, losses) whenever val_loss improves;
+  ``log.jsonl`` and ``loss_curves.png``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+from tqdm import tqdm
+
+from policy.config import CONFIGS
+from policy.data import Dataset, load_split
+from policy.model import ParkingModel
+from policy.tokenizer import PAD
+
+__all__ = ["TrainConfig", "batch_tensors", "losses", "train"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    data: str = "out/policy-data"
+    out: str = "out/policy-train"
+    model: str = "bev_small"
+    epochs: int = 8
+    batch: int = 16
+    lr: float = 7.5e-5
+    weight_decay: float = 1e-4
+    seed: int = 42
+    threads: int = 2
+    max_steps_per_epoch: int | None = None  # tests: a few steps only
+    val_batches: int | None = None
+    init: str | None = None  # start from these weights (DAgger fine-tuning) instead of the init
+    # Beyond the reference: with probability hint_jitter_p a training sample's target hint is moved
+    # by U(-hint_jitter_m, hint_jitter_m) per axis (on top of the integer noise), so the target
+    # segmentation learns to snap to the marked slot instead of copying the hint; in closed loop
+    # the tracked hint is re-encoded one row ahead every decision and would otherwise run away.
+    hint_jitter_m: float = 0.0
+    hint_jitter_p: float = 0.5
+    # the standing start is 1-2 % of the samples but decides the side of the whole manoeuvre:
+    # each episode's first start_samples samples are seen start_repeat extra times per epoch
+    start_repeat: int = 0
+    start_samples: int = 5
+
+
+def batch_tensors(ds: Dataset, idx: np.ndarray, noise_rng: np.random.Generator | None) -> dict[str, torch.Tensor]:
+    """A batch of samples as model inputs; the target-channel noise drawn from ``noise_rng``."""
+    from policy.target import draw_target_noise
+
+    out = {
+        "raster": torch.from_numpy(ds.raster[idx]).to(torch.float32),
+        "target_point": torch.from_numpy(ds.target_point[idx]),
+        "ego_motion": torch.from_numpy(ds.ego_motion[idx])[:, None, :],
+        "gt_control": torch.from_numpy(ds.gt_control[idx]),
+        "label": torch.from_numpy(ds.label[idx]).long(),
+        "future": torch.from_numpy(ds.future[idx]),
+    }
+    if noise_rng is not None:
+        out["target_noise"] = torch.from_numpy(draw_target_noise(noise_rng, len(idx)))
+    return out
+
+
+def losses(model: ParkingModel, batch: dict[str, torch.Tensor], *, validation: bool = False) -> dict[str, torch.Tensor]:
+    out = model(batch)
+    cfg = model.cfg
+    logits = out["control"]  # (B, 14, 204)
+    gt = batch["gt_control"][:, 1:]
+    control = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), gt.reshape(-1), ignore_index=PAD)
+    weights = torch.tensor(cfg.seg_weights, dtype=torch.float32)
+    # per-pixel mean with unnormalised class weights, as the reference (not the weighted mean)
+    seg = F.cross_entropy(out["segmentation"], batch["label"], weight=weights, ignore_index=255,
+                          reduction="none").mean()
+    res = {"control": control, "seg": seg, "loss": control + seg}
+    if validation:
+        tok = logits.argmax(-1)[:, :12].reshape(-1, 4, 3).double()
+        acc = torch.where(tok[..., 0] > 100, tok[..., 0] / 100 - 1, -(1 - tok[..., 0] / 100))
+        steer = tok[..., 1] / 100 - 1
+        fut = batch["future"].double()
+        acc_gt = fut[..., 0] - fut[..., 1]
+        reg = F.smooth_l1_loss(acc, acc_gt) + F.smooth_l1_loss(steer, fut[..., 2])
+        prob = logits[:, 2:12:3].softmax(-1)  # reverse positions of the 4 frames
+        p_rev = prob[..., 101:].sum(-1).clamp(1e-6, 1 - 1e-6)
+        rev = F.binary_cross_entropy(p_rev.double(), fut[..., 3])
+        res["val_loss"] = (reg + rev + seg.double()).float()
+        res["token_acc"] = (logits.argmax(-1)[:, :12] == gt[:, :12]).float().mean()
+    return res
+
+
+def _epoch_indices(ds: Dataset, cfg: TrainConfig) -> np.ndarray:
+    idx = np.arange(len(ds))
+    if cfg.start_repeat <= 0:
+        return idx
+    new_ep = np.r_[True, ds.episode[1:] != ds.episode[:-1]]
+    start = np.nonzero(new_ep)[0]
+    pos = idx - start[np.searchsorted(start, idx, side="right") - 1]  # position within the episode
+    early = idx[pos < cfg.start_samples]
+    return np.concatenate([idx, np.tile(early, cfg.start_repeat)])
+
+
+def _rng_state() -> dict[str, object]:
+    return {"torch": torch.get_rng_state()}
+
+
+def _save_png(log: list[dict[str, float]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr = [r for r in log if r["kind"] == "train"]
+    va = [r for r in log if r["kind"] == "val"]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    if tr:
+        ax[0].plot([r["step"] for r in tr], [r["control"] for r in tr], label="train control CE", lw=0.8)
+        ax[0].plot([r["step"] for r in tr], [r["seg"] for r in tr], label="train seg CE", lw=0.8)
+    if va:
+        ax[0].plot([r["step"] for r in va], [r["control"] for r in va], "o-", label="val control CE")
+        ax[1].plot([r["epoch"] for r in va], [r["val_loss"] for r in va], "o-", label="val_loss (reference)")
+        ax[1].plot([r["epoch"] for r in va], [r["token_acc"] for r in va], "s-", label="val token accuracy")
+    ax[0].set_xlabel("step")
+    ax[0].set_yscale("log")
+    ax[1].set_xlabel("epoch")
+    for a in ax:
+        a.legend(fontsize=8)
+        a.grid(alpha=0.3)
+    fig.suptitle("bev_small training")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def evaluate_val(model: ParkingModel, val: Dataset, cfg: TrainConfig) -> dict[str, float]:
+    model.eval()
+    rng = np.random.default_rng(cfg.seed + 1)
+    sums: dict[str, float] = {}
+    n = 0
+    order = np.arange(len(val))
+    bs = 64
+    nb = math.ceil(len(val) / bs) if cfg.val_batches is None else min(cfg.val_batches, math.ceil(len(val) / bs))
+    with torch.no_grad():
+        for b in range(nb):
+            idx = order[b * bs:(b + 1) * bs]
+            res = losses(model, batch_tensors(val, idx, rng), validation=True)
+            for k, v in res.items():
+                sums[k] = sums.get(k, 0.0) + float(v) * len(idx)
+            n += len(idx)
+    model.train()
+    return {k: v / max(n, 1) for k, v in sums.items()}
+
+
+def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> dict[str, object]:
+    """Train, checkpoint, log; returns the summary written to ``best.json``."""
+    from safetensors.torch import save_file
+
+    torch.set_num_threads(cfg.threads)
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    train_ds = load_split(Path(cfg.data), "train")
+    val_ds = load_split(Path(cfg.data), "val")
+    torch.manual_seed(cfg.seed)
+    mcfg = CONFIGS[cfg.model]
+    model = ParkingModel(mcfg)
+    model.init_weights()
+    if cfg.init is not None:
+        from safetensors.torch import load_file
+
+        model.load_state_dict(load_file(cfg.init), strict=True)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
+    start_epoch, step, best = 0, 0, math.inf
+    log: list[dict[str, float]] = []
+    if resume and (out / "last.pt").exists():
+        ck = torch.load(out / "last.pt", weights_only=False)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        torch.set_rng_state(ck["rng"]["torch"])
+        start_epoch, step, best, log = ck["epoch"] + 1, ck["step"], ck["best"], ck["log"]
+    model.train()
+    t_start = time.perf_counter()
+    for epoch in range(start_epoch, cfg.epochs):
+        rng = np.random.default_rng(cfg.seed * 1000 + epoch)  # shuffling and target noise
+        order = rng.permutation(_epoch_indices(train_ds, cfg))
+        nb = len(order) // cfg.batch  # drop_last
+        if cfg.max_steps_per_epoch is not None:
+            nb = min(nb, cfg.max_steps_per_epoch)
+        bar = tqdm(range(nb), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress)
+        run: dict[str, float] = {}
+        for b in bar:
+            idx = order[b * cfg.batch:(b + 1) * cfg.batch]
+            batch = batch_tensors(train_ds, idx, rng)
+            if cfg.hint_jitter_m > 0:
+                move = torch.from_numpy(rng.random(len(idx)) < cfg.hint_jitter_p)
+                off = torch.from_numpy(rng.uniform(-cfg.hint_jitter_m, cfg.hint_jitter_m, (len(idx), 2))).float()
+                batch["target_point"] = batch["target_point"].clone()
+                batch["target_point"][:, :2] += off * move[:, None]
+            res = losses(model, batch)
+            opt.zero_grad(set_to_none=True)
+            res["loss"].backward()
+            opt.step()
+            step += 1
+            for k in ("control", "seg"):
+                run[k] = 0.98 * run.get(k, float(res[k])) + 0.02 * float(res[k])
+            if step % 10 == 0:  # log_every_n_steps 10
+                log.append({"kind": "train", "step": step, "epoch": epoch, **run})
+                bar.set_postfix(control=f"{run['control']:.3f}", seg=f"{run['seg']:.3f}")
+        sched.step()
+        val = evaluate_val(model, val_ds, cfg)
+        log.append({"kind": "val", "step": step, "epoch": epoch + 1, **val,
+                    "wall_s": time.perf_counter() - t_start})
+        if progress:
+            tqdm.write(f"epoch {epoch + 1}: val_loss {val['val_loss']:.4f} control {val['control']:.4f} "
+                       f"seg {val['seg']:.4f} token acc {val['token_acc']:.3f}")
+        summary = {"config": mcfg.to_dict(), "train": asdict(cfg), "epoch": epoch + 1, "step": step,
+                   "val": val, "train_samples": len(train_ds), "val_samples": len(val_ds)}
+        if val["val_loss"] < best:
+            best = val["val_loss"]
+            save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(out / "best.safetensors"),
+                      metadata={"config": json.dumps(mcfg.to_dict()), "epoch": str(epoch + 1)})
+            (out / "best.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
+        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                    "rng": _rng_state(), "epoch": epoch, "step": step, "best": best, "log": log}, out / "last.pt")
+        with open(out / "log.jsonl", "w", encoding="utf-8") as fh:
+            for r in log:
+                fh.write(json.dumps(r) + "\n")
+        _save_png(log, out / "loss_curves.png")
+    return json.loads((out / "best.json").read_text())

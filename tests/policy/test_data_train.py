@@ -1,0 +1,99 @@
+"""Demonstration shards (split, save rule, sample layout) and a tiny training run that learns."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("safetensors")
+
+from policy import build_model  # noqa: E402
+from policy.data import DataConfig, generate, load_split  # noqa: E402
+from policy.tokenizer import BOS, EOS, PAD, tokenize  # noqa: E402
+from policy.train import TrainConfig, batch_tensors, losses, train  # noqa: E402
+from sim.world import load_lot  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("policy-data")
+    generate(out, DataConfig(train_rounds=1, val_rounds=1, samples_per_slot=1, shard_episodes=16), progress=False)
+    return out
+
+
+def test_manifest_and_split(tiny_data: Path) -> None:
+    m = json.loads((tiny_data / "manifest.json").read_text())
+    assert m["counts"]["episodes"] == 32
+    assert m["counts"]["kept"] + m["counts"]["rejected_judge"] + m["counts"]["rejected_save_rule"] == 32
+    assert m["counts"]["kept"] >= 24  # the expert parks the training slots
+    assert {s["split"] for s in m["shards"]} == {"train", "val"}
+    assert m["samples"]["train"] == len(load_split(tiny_data, "train"))
+
+
+def test_training_split_is_even_slots_only() -> None:
+    from sim.record import training_attempts
+
+    lot = load_lot()
+    slots = {a.slot_id for a in training_attempts(lot, 1, 2, 1000)}
+    assert slots == {f"{r}-{s}" for r in (2, 3) for s in range(2, 17, 2)}
+
+
+def test_sample_layout(tiny_data: Path) -> None:
+    ds = load_split(tiny_data, "train")
+    assert ds.raster.shape[1:] == (2, 64, 64) and set(np.unique(ds.raster)) <= {0, 1}
+    assert ds.raster[:, 1].any(axis=(1, 2)).mean() > 0.9  # slot markings are almost always in view
+    assert set(np.unique(ds.label)) == {0, 1, 2}
+    assert (ds.gt_control[:, 0] == BOS).all() and (ds.gt_control[:, 13] == EOS).all()
+    assert (ds.gt_control[:, 14] == PAD).all()
+    # the first frame's tokens are the tokenized first future command
+    f = ds.future[:, 0]
+    np.testing.assert_array_equal(ds.gt_control[:, 1:4], tokenize(f[:, 0], f[:, 1], f[:, 2], f[:, 3] > 0.5))
+    # consecutive samples of an episode overlap by three frames
+    same = ds.episode[1:] == ds.episode[:-1]
+    np.testing.assert_array_equal(ds.future[1:][same][:, :3], ds.future[:-1][same][:, 1:])
+    # the human command grid (reference 5.2)
+    assert ds.future[..., 0].max() <= 0.5 + 1e-6 and np.abs(ds.future[..., 2]).max() <= 0.7 + 1e-6
+    # the target slot is in the label, never in the input raster
+    assert ds.raster[:, 0][ds.label == 2].mean() < 0.05
+
+
+def test_corrupted_shard_is_refused(tiny_data: Path, tmp_path: Path) -> None:
+    import shutil
+
+    dst = tmp_path / "d"
+    shutil.copytree(tiny_data, dst)
+    shard = next(dst.glob("train-*.npz"))
+    shard.write_bytes(shard.read_bytes()[:-10] + b"0123456789")
+    with pytest.raises(ValueError, match="checksum"):
+        load_split(dst, "train")
+
+
+def test_a_tiny_training_run_reduces_the_loss(tiny_data: Path, tmp_path: Path) -> None:
+    ds = load_split(tiny_data, "train")
+    idx = np.arange(min(64, len(ds)))
+    batch = batch_tensors(ds, idx, np.random.default_rng(0))
+    torch.manual_seed(42)
+    before_model = build_model("bev_small").eval()
+    with torch.no_grad():
+        before = float(losses(before_model, batch)["loss"])
+    cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "run"), epochs=1, batch=16, lr=1e-3,
+                      max_steps_per_epoch=40, val_batches=2)
+    summary = train(cfg, progress=False)
+    from safetensors.torch import load_file
+
+    after_model = build_model("bev_small")
+    after_model.load_state_dict(load_file(str(tmp_path / "run" / "best.safetensors")))
+    after_model.eval()
+    with torch.no_grad():
+        after = float(losses(after_model, batch)["loss"])
+    assert after < 0.6 * before, (before, after)
+    assert summary["step"] == 40
+    assert (tmp_path / "run" / "loss_curves.png").stat().st_size > 1000
+    assert (tmp_path / "run" / "last.pt").exists()
+    # resume continues from the saved epoch (nothing left to do: the summary is unchanged)
+    again = train(cfg, resume=True, progress=False)
+    assert again["step"] == 40

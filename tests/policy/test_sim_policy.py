@@ -1,0 +1,115 @@
+"""The shipped policy in the simulator: loads, parks a fixed attempt, deterministic, faults."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+pytest.importorskip("safetensors")
+
+from policy.faults import FAULT_NAMES, fault_config  # noqa: E402
+from policy.sim_policy import DEFAULT_CHECKPOINT, make_policy  # noqa: E402
+from sim.batch import BatchWorld  # noqa: E402
+from sim.judge import Outcome  # noqa: E402
+from sim.protocol import protocol  # noqa: E402
+from sim.runner import run_batch  # noqa: E402
+from sim.world import load_lot  # noqa: E402
+
+# slot 2-13, pose 2 (yaw +90), round 0: parked by the shipped checkpoint at seed 0, alone or in
+# the 384-lane protocol batch
+FIXED = ("2-13", 2)
+
+
+def _world(slot: str, pose: int, rounds: int = 1) -> BatchWorld:
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    att = [a for a in protocol(lot, rounds) if a.slot_id == slot and a.pose == pose]
+    return BatchWorld.build(lot, att)
+
+
+def test_the_checkpoint_ships_within_20_mb() -> None:
+    assert DEFAULT_CHECKPOINT.is_file()
+    assert DEFAULT_CHECKPOINT.stat().st_size < 20e6
+
+
+def test_shipped_policy_drives_deterministically_and_rounds_differ() -> None:
+    world = _world(*FIXED, rounds=2)
+    a = run_batch(world, make_policy(seed=0), record_decisions=True)
+    b = run_batch(world, make_policy(seed=0), record_decisions=True)
+    np.testing.assert_array_equal(a.judge.outcome, b.judge.outcome)
+    np.testing.assert_array_equal(a.final, b.final)
+    # it drives: the car leaves its start pose
+    assert np.hypot(a.final["x"] - world.start[:, 0], a.final["y"] - world.start[:, 1]).min() > 1.0
+    # the two rounds draw different target noise: their trajectories differ
+    assert not np.array_equal(a.final[0], a.final[1])
+
+
+def test_shipped_policy_parks_a_fixed_attempt() -> None:
+    world = _world(*FIXED)
+    res = run_batch(world, make_policy(seed=0))
+    assert int(res.judge.outcome[0]) == Outcome.TARGET_SUCCESS
+    assert res.judge.pos_err_m[0] < 1.0
+
+
+def test_commands_come_from_the_token_grid() -> None:
+    world = _world(*FIXED)
+    res = run_batch(world, make_policy(seed=0), record_decisions=True)
+    nom = np.concatenate([d["nominal"] for d in res.decisions])
+    # detokenized values are multiples of 0.01; throttle and brake never both set
+    for k in ("throttle", "brake", "steer"):
+        np.testing.assert_allclose(nom[k] * 100, np.round(nom[k] * 100), atol=1e-6)
+    assert not ((nom["throttle"] > 0) & (nom["brake"] > 0)).any()
+
+
+def test_fault_names_parse_and_unknown_is_an_error() -> None:
+    cfg = fault_config("target_drift+mask_loss_edge")
+    assert cfg.target_drift and cfg.mask_loss_edge and not cfg.phantom_target
+    assert set(FAULT_NAMES) == {"target_drift", "mask_loss_edge", "phantom_target", "bev_noise"}
+    with pytest.raises(ValueError, match="unknown perception fault"):
+        fault_config("sun_glare")
+
+
+def test_phantom_target_replaces_the_tracked_point_near_the_edge() -> None:
+    """With p_phantom = 1 the point is the phantom slot beyond x-1, in the ego frame; away from
+    the edge nothing changes."""
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from policy.sim_policy import TransformerPolicy, load_model
+
+    cfg = replace(fault_config("phantom_target"), p_phantom=1.0)
+    pol = TransformerPolicy(load_model(), faults=cfg, seed=0)
+    world = SimpleNamespace(n=2, target_xy=np.array([[290.9, -235.73], [290.9, -235.73]]),
+                            attempts=[SimpleNamespace(round=0, task=0, pose=k, target_index=16) for k in range(2)])
+    pol.reset(world, np.arange(2))
+    pol.first[:] = False
+    # lane 0 near the low-y edge facing -y (yaw -90), lane 1 far from it
+    obs = SimpleNamespace(world=world, x=np.array([285.6, 285.6]), y=np.array([-231.0, -200.0]),
+                          yaw=np.array([-90.0, -90.0]))
+    rngs = [np.random.default_rng(k) for k in range(2)]
+    pt = pol._point_faults(obs, np.arange(2), np.array([[1.0, 2.0], [1.0, 2.0]]), rngs)
+    # phantom at world (290.9, -235.73 - 3.3); ego at (285.6, -231) facing -y: 8.03 m ahead and
+    # 5.3 m to the right (CARLA's left-handed frame: +x is to the right when facing -y)
+    np.testing.assert_allclose(pt[0], [8.03, 5.3], atol=1e-6)
+    np.testing.assert_allclose(pt[1], [1.0, 2.0])
+
+
+@pytest.mark.slow
+def test_dagger_iteration_adds_the_policys_own_states(tmp_path) -> None:
+    """One DAgger round on 16 fresh training-split attempts: new shard with expert labels on the
+    policy's states, fine-tuned checkpoint that loads."""
+    import json
+
+    from policy.dagger import DaggerConfig, dagger
+    from policy.data import DataConfig, generate
+    from policy.sim_policy import load_model
+
+    data = tmp_path / "data"
+    generate(data, DataConfig(train_rounds=1, val_rounds=1, samples_per_slot=1, shard_episodes=16), progress=False)
+    res = dagger(DaggerConfig(data=str(data), checkpoint=str(DEFAULT_CHECKPOINT), out=str(tmp_path / "dg"),
+                              attempts_per_slot=1, epochs=1, max_steps_per_epoch=5), progress=False)
+    h = res["history"][0]
+    assert h["new_samples"] > 100
+    man = json.loads((tmp_path / "dg" / "data" / "manifest.json").read_text())
+    assert any(s["file"].startswith("train-dagger") for s in man["shards"])
+    load_model(res["final"])

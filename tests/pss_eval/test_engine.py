@@ -1,0 +1,90 @@
+"""The exact speculative execution of the carried supervisor state equals the sequential run of
+`sim.evaluate` (one shield carried across every attempt, attempts one after another)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from pss_eval.configs import standard_configs
+from pss_eval.engine import ShieldSpec, UnitTask, run_unit
+from pss_eval.executor import LocalExecutor
+from pss_eval.study import StudyPlan, run_study
+from sim.evaluate import EvalConfig, evaluate
+from sim.expert import ExpertPolicy
+from sim.protocol import protocol
+from sim.world import load_lot
+
+LOT = load_lot()
+#: a stop latch that outlives the attempt (T_stop 200 ticks, latched within 0.3 m of x_goal), so
+#: the carried state matters and the speculation needs more than one pass
+CARRY = ShieldSpec("default", params=(("T_stop", "200 ticks"), ("delta_x", "0.3 m")))
+
+
+def _fields(rec):
+    d = dataclasses.asdict(rec)
+    d.pop("infer_time_s")  # wall time
+    return tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in d.values())
+
+
+def _sequential(shield, rounds, tasks):
+    spec = "default" if shield == ShieldSpec() else shield.build()
+    run = evaluate(ExpertPolicy, EvalConfig(rounds=rounds, tasks=tasks, shield=spec, progress=False))
+    assert run.mode == "sequential"
+    return [_fields(r) for r in run.records]
+
+
+@pytest.mark.parametrize("shield", [ShieldSpec(), CARRY], ids=["pss.yaml", "carry"])
+def test_speculative_equals_sequential(shield):
+    want = _sequential(shield, 1, 3)
+    task = UnitTask("u", "expert", None, 0, shield, tuple(protocol(LOT, 1, 0, 3)))
+    spec = run_unit(task)
+    assert [_fields(a.record) for a in spec.chain] == want
+    # the chain is consistent: each attempt starts where the previous one ended
+    assert spec.chain[0].start == spec.first_start
+    assert all(b.start == a.final for a, b in zip(spec.chain, spec.chain[1:], strict=False))
+    seq = run_unit(dataclasses.replace(task, exec_mode="sequential"))
+    assert [_fields(a.record) for a in seq.chain] == want
+    assert seq.passes == len(task.attempts)
+    if shield == CARRY:
+        assert spec.passes > 1 and any(a.start != spec.first_start for a in spec.chain)
+        assert spec.lanes_run < 3 * len(task.attempts)  # far fewer than n passes of n lanes
+
+
+def test_reused_cache_reruns_nothing():
+    task = UnitTask("u", "expert", None, 0, CARRY, tuple(protocol(LOT, 1, 0, 2)))
+    first = run_unit(task)
+    again = run_unit(dataclasses.replace(task, cache=first.cache))
+    assert again.lanes_run == 0 and again.passes == 0
+    assert [_fields(a.record) for a in again.chain] == [_fields(a.record) for a in first.chain]
+
+
+def test_study_chains_rounds_exactly():
+    """Rounds run as separate units from a guessed start; the driver reruns a round from its
+    predecessor's final state until they agree: two rounds equal one sequential run."""
+    want = _sequential(CARRY, 2, 2)
+    cfgs = tuple(c for c in standard_configs() if c.name == "pss")
+    cfgs = (dataclasses.replace(cfgs[0], name="carry", shield=CARRY),)
+    ex = LocalExecutor(1)
+    try:
+        res = run_study(StudyPlan(cfgs, "expert", rounds=2, tasks=2, rounds_per_unit=1), ex, progress=False)
+    finally:
+        ex.close()
+    run = res.runs["carry"]
+    assert [_fields(r) for r in run.records] == want
+    assert run.unit_runs > 2  # round 1 was rerun from round 0's final state
+    assert run.interference is not None and run.interference.decisions > 0
+
+
+def test_one_unit_for_all_rounds_gives_the_same_records():
+    want = _sequential(CARRY, 2, 1)
+    cfg = dataclasses.replace(standard_configs()[1], name="carry", shield=CARRY)
+    ex = LocalExecutor(1)
+    try:
+        res = run_study(StudyPlan((cfg,), "expert", rounds=2, tasks=1), ex, progress=False)
+    finally:
+        ex.close()
+    assert res.meta == {"rounds_per_unit": 2, "units_per_configuration": 1}
+    assert [_fields(r) for r in res.runs["carry"].records] == want
