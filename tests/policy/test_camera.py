@@ -5,9 +5,7 @@ Reference: ``e2e_parking_reference.md`` 5.3 (cameras), 7.3 (``bev_model`` keys),
 
 from __future__ import annotations
 
-import ast
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,9 +22,8 @@ from policy.camera import (  # noqa: E402
     preprocess_images,
     project_to_ego,
 )
+from tests.policy.checkpoint_keys import tsv_rows  # noqa: E402
 
-# a copy of ../shared/reference/e2e_parking_state_dict.tsv (the released checkpoint's key list)
-TSV = Path(__file__).resolve().parent / "data" / "e2e_parking_state_dict.tsv"
 F_PX = 400 / (2 * math.tan(math.radians(50)))
 
 # reference 5.3: veh2cam rotation part and translation, 4 decimals
@@ -38,18 +35,6 @@ REF_EXTRINSICS = {
 }
 
 
-def tsv_rows(prefix: str) -> list[tuple[str, tuple[int, ...], str]]:
-    """(key without prefix, shape, dtype) of the reference state dict rows under ``prefix``."""
-    if not TSV.exists():
-        pytest.skip(f"reference state-dict listing not found at {TSV}")
-    rows = []
-    for line in TSV.read_text().splitlines():
-        if line.startswith("#") or not line.strip():
-            continue
-        key, shape, dtype = line.split("\t")
-        if key.startswith(prefix):
-            rows.append((key[len(prefix) :], tuple(ast.literal_eval(shape)), dtype))
-    return rows
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
 
 import numpy as np
@@ -14,18 +13,7 @@ pytest.importorskip("efficientnet_pytorch")
 import policy  # noqa: E402
 from policy.camera import default_extrinsics, default_intrinsics  # noqa: E402
 from policy.tokenizer import BOS, PAD  # noqa: E402
-
-TSV = Path(__file__).resolve().parent / "data" / "e2e_parking_state_dict.tsv"
-
-
-def _rows() -> list[tuple[str, tuple[int, ...], str]]:
-    rows = []
-    for line in TSV.read_text().splitlines():
-        if line.startswith("#") or not line.strip():
-            continue
-        key, shape, dtype = line.split("\t")
-        rows.append((key, tuple(ast.literal_eval(shape)), dtype))
-    return rows
+from tests.policy.checkpoint_keys import tsv_rows  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +24,7 @@ def e2e():
 
 def test_e2e_state_dict_is_the_released_checkpoints(e2e) -> None:
     sd = e2e.state_dict()
-    rows = _rows()
+    rows = tsv_rows()
     assert len(rows) == 861
     assert [(k, tuple(v.shape), str(v.dtype)) for k, v in sd.items()] == rows
     assert sum(p.numel() for p in e2e.parameters()) == 28_134_708

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import ast
-from pathlib import Path
-
 import pytest
 
 torch = pytest.importorskip("torch")
@@ -12,23 +9,7 @@ torch = pytest.importorskip("torch")
 import torch.nn.functional as F  # noqa: E402
 
 from policy.resnet import BasicBlock, ResNetBevEncoder  # noqa: E402
-
-# a copy of ../shared/reference/e2e_parking_state_dict.tsv (the released checkpoint's key list)
-TSV = Path(__file__).resolve().parent / "data" / "e2e_parking_state_dict.tsv"
-
-
-def tsv_rows(prefix: str) -> list[tuple[str, tuple[int, ...], str]]:
-    """(key without prefix, shape, dtype) of the reference state dict rows under ``prefix``."""
-    if not TSV.exists():
-        pytest.skip(f"reference state-dict listing not found at {TSV}")
-    rows = []
-    for line in TSV.read_text().splitlines():
-        if line.startswith("#") or not line.strip():
-            continue
-        key, shape, dtype = line.split("\t")
-        if key.startswith(prefix):
-            rows.append((key[len(prefix) :], tuple(ast.literal_eval(shape)), dtype))
-    return rows
+from tests.policy.checkpoint_keys import tsv_rows  # noqa: E402
 
 
 def test_state_dict_matches_reference_bev_encoder_rows():
