@@ -100,11 +100,15 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     src = Path(cfg.data)
     manifest = json.loads((src / "manifest.json").read_text())
     for sh in manifest["shards"]:
-        shutil.copyfile(src / sh["file"], data_out / sh["file"])
+        if (src / sh["file"]).resolve() != (data_out / sh["file"]).resolve():
+            shutil.copyfile(src / sh["file"], data_out / sh["file"])
+    # continuing on a folder that already holds DAgger shards: number on from them, new seeds
+    first = sum(1 for sh in manifest["shards"] if sh["file"].startswith("train-dagger"))
     lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
     checkpoint = cfg.checkpoint
-    history: list[dict[str, object]] = []
-    for it in range(cfg.rounds):
+    previous = out / "dagger.json"
+    history: list[dict[str, object]] = json.loads(previous.read_text())["history"] if first and previous.is_file() else []
+    for it in range(first, first + cfg.rounds):
         model = load_model(checkpoint)
         attempts = training_attempts(lot, 1, cfg.attempts_per_slot, cfg.layout_seed + 100 * it)
         world = BatchWorld.build(lot, attempts)

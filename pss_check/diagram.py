@@ -62,7 +62,8 @@ def draw(table: dict[str, dict[str, int]], titles: dict[str, str], path: Path, c
     if RESET in dg:
         nx.draw_networkx_nodes(dg, pos, nodelist=[RESET], node_size=900, node_color="#eeeeee",
                                edgecolors="#777777", ax=ax)
-    labels = {s: f"{s}\n{titles.get(s, '')}".replace(" (", "\n(") for s in dg}
+    # spec text as plain text: matplotlib would read "$...$" as mathtext (and fail on bad TeX)
+    labels = {s: f"{s}\n{titles.get(s, '')}".replace(" (", "\n(").replace("$", r"\$") for s in dg}
     labels[RESET] = RESET
     nx.draw_networkx_labels(dg, pos, labels=labels, font_size=7, ax=ax)
     loops = [(a, b) for a, b in dg.edges if a == b]
@@ -70,7 +71,7 @@ def draw(table: dict[str, dict[str, int]], titles: dict[str, str], path: Path, c
     nx.draw_networkx_edges(dg, pos, edgelist=others, node_size=3800, arrowsize=14,
                            connectionstyle="arc3,rad=0.12", edge_color="#444444", ax=ax)
     nx.draw_networkx_edges(dg, pos, edgelist=loops, node_size=3800, arrowsize=10, edge_color="#999999", ax=ax)
-    ax.set_title(caption, fontsize=9)
+    ax.set_title(caption.replace("$", r"\$"), fontsize=9)
     ax.set_axis_off()
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 from typing import Any
-from xml.sax.saxutils import escape, quoteattr
+
+from pss_spec.quoting import xml_attr, xml_text
 
 from .check import Result
 
@@ -78,10 +79,10 @@ def junit(r: Result) -> str:
         body = ""
         if v.is_error:
             n_fail += 1
-            body = f"<failure message={quoteattr(v.verdict)}>{escape(v.detail)}</failure>"
+            body = f"<failure message={xml_attr(v.verdict)}>{xml_text(v.detail)}</failure>"
         elif v.verdict == "unknown":
-            body = f"<skipped message={quoteattr('unknown: ' + v.detail)}/>"
-        cases.append(f'  <testcase classname={quoteattr(r.spec.name)} name={quoteattr(v.prop.id)}>{body}</testcase>')
+            body = f"<skipped message={xml_attr('unknown: ' + v.detail)}/>"
+        cases.append(f'  <testcase classname={xml_attr(r.spec.name)} name={xml_attr(v.prop.id)}>{body}</testcase>')
     return (f'<?xml version="1.0" encoding="UTF-8"?>\n<testsuite name="pss-check" tests="{len(r.verdicts)}" '
             f'failures="{n_fail}">\n' + "\n".join(cases) + "\n</testsuite>\n")
 

@@ -14,6 +14,7 @@ from typing import Any
 
 from pss_spec.interp import Interpreter
 from pss_spec.model import Spec
+from pss_spec.quoting import py_doc, py_str
 
 from .props import Verdict
 
@@ -51,7 +52,8 @@ def write_traces(spec: Spec, verdicts: list[Verdict], out_dir: Path) -> list[Pat
 def _regression(spec: Spec, v: Verdict, inputs: list[dict[str, Any]]) -> str:
     lines = ",\n        ".join(repr(i) for i in inputs)
     expected = v.trace[-1].outputs
-    return f'''"""Regression for property {v.prop.id} ({v.verdict}), found by pss-check on {spec.file}.
+    head = py_doc(f"Regression for property {v.prop.id} ({v.verdict}), found by pss-check on {spec.file}.")
+    return f'''"""{head}
 
 Ready-to-paste Hypothesis decorator for a test taking ``trace`` (a list of input dicts):
 
@@ -60,7 +62,7 @@ Ready-to-paste Hypothesis decorator for a test taking ``trace`` (a list of input
 from pss_spec import load
 from pss_check.traces import shield_for
 
-SPEC = {spec.file!r}
+SPEC = {py_str(spec.file)}
 TRACE = [
         {lines},
 ]

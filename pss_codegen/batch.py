@@ -16,6 +16,7 @@ from pss_spec.model import Apply, Assign, If, Spec, Stmt
 from .emit import (
     Names,
     Writer,
+    audit_module,
     display_path,
     docstring,
     free_names,
@@ -86,7 +87,7 @@ class _Batch:
         module_constants(w, s, self.path)
         parameters_and_names(w, s, self.names, self.base)
         w.seq("PARAMETERS: dict[str, float | int | bool] = ",
-              [f'"{p.name}": {self.names[p.name]}' for p in s.parameters], 0, "{}")
+              [f'{literal(p.name)}: {self.names[p.name]}' for p in s.parameters], 0, "{}")
         mdt = "np.int8" if len(s.modes) < 128 else "np.int16"
         w(f"MODE_DTYPE = {mdt}")
         w("_BRANCH_FREE_MIN = 4096  # lanes; below this a masked copy is cheaper")
@@ -207,7 +208,7 @@ class _Batch:
         w, s = self.w, self.spec
         w.blank(2)
         w("class BatchShield:")
-        w(f'"""n shields of \'{s.name}\' stepped together; see the module docstring."""', 1)
+        w.lines.extend(docstring(f"n shields of '{s.name}' stepped together; see the module docstring.", "    "))
         w()
         for k in ("INPUTS", "OUTPUTS", "COMMANDS", "PARAMETERS", "MODES", "VARIABLES"):
             w(f"{k} = {k}", 1)
@@ -231,13 +232,13 @@ class _Batch:
         w()
         w("def snapshot(self) -> dict[str, np.ndarray]:", 1)
         w('"""A copy of the whole discrete state, one array per name in ``VARIABLES``."""', 2)
-        w.seq("return ", [f'"{v.name}": self.{self.names[v.name]}.copy()' for v in s.variables], 2, "{}")
+        w.seq("return ", [f'{literal(v.name)}: self.{self.names[v.name]}.copy()' for v in s.variables], 2, "{}")
         w()
         w("def restore(self, snapshot: Mapping[str, Any]) -> None:", 1)
         w('"""Set the whole discrete state (any values; arrays of n lanes or scalars)."""', 2)
         for v in s.variables:
             dt = _DTYPE[v.type.base]
-            w(f'self.{self.names[v.name]} = np.array(_lanes(snapshot["{v.name}"], self.n), dtype={dt})', 2)
+            w(f'self.{self.names[v.name]} = np.array(_lanes(snapshot[{literal(v.name)}], self.n), dtype={dt})', 2)
         if not s.variables:
             w("del snapshot", 2)
         w()
@@ -275,7 +276,7 @@ class _Batch:
         if s.inputs:
             w("try:", 2)
             for i in s.inputs:
-                w(f'{self.names[i.name]} = arrays["{i.name}"]', 3)
+                w(f'{self.names[i.name]} = arrays[{literal(i.name)}]', 3)
             w("except KeyError:", 2)
             w("raise _input_name_error(arrays) from None", 3)
         w(f"if len(arrays) != {len(s.inputs)}:", 2)
@@ -311,7 +312,7 @@ class _Batch:
         for a in s.failsafe.assigns:
             w(f"_put({self.names[a.target]}, {self.render(a.expr)}, bad)", ind + 1)
         w(f"_put(mode, {s.modes.index(s.failsafe.mode)}, bad)", ind + 1)
-        items = [f'"{c}": {self.names[c]}' for c in s.commands]
+        items = [f'{literal(c)}: {self.names[c]}' for c in s.commands]
         w.seq("return ", [*items, '"mode": mode', '"failsafe": bad'], 2, "{}")
 
     def stmts(self, body: tuple[Stmt, ...], mask: str, ind: int) -> None:
@@ -358,7 +359,10 @@ class _Batch:
         self.header()
         self.support()
         self.shield()
-        return self.w.text()
+        text = self.w.text()
+        audit_module(text, {"SPEC_NAME": self.spec.name, "SPEC_VERSION": self.spec.version, "SPEC_FILE": self.path},
+                     self.names.map.values())
+        return text
 
 
 def generate_batch(spec: Spec, path: str | None = None) -> str:

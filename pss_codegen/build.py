@@ -14,6 +14,7 @@ import types
 
 from pss_spec import load
 from pss_spec.model import Spec
+from pss_spec.quoting import one_line
 
 from .scalar import generate_scalar
 
@@ -47,12 +48,12 @@ def build(spec_or_path: Spec | str | os.PathLike[str]) -> types.ModuleType:
     spec = spec_or_path if isinstance(spec_or_path, Spec) else load(spec_or_path)
     src = generate_scalar(spec)
     tag = hashlib.sha256(src.encode()).hexdigest()[:12]
-    mod = import_source(src, f"pss_codegen._built_{tag}", f"<pss_codegen {spec.name} {tag}>")
+    mod = import_source(src, f"pss_codegen._built_{tag}", f"<pss_codegen {one_line(spec.name)} {tag}>")
     from .batch import generate_batch
 
     bsrc = generate_batch(spec)
     btag = hashlib.sha256(bsrc.encode()).hexdigest()[:12]
-    bmod = import_source(bsrc, f"pss_codegen._built_batch_{btag}", f"<pss_codegen batch {spec.name} {btag}>")
+    bmod = import_source(bsrc, f"pss_codegen._built_batch_{btag}", f"<pss_codegen batch {one_line(spec.name)} {btag}>")
     mod.batch = bmod  # type: ignore[attr-defined]
     mod.BatchShield = bmod.BatchShield  # type: ignore[attr-defined]
     return mod

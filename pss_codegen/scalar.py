@@ -16,6 +16,7 @@ from pss_spec.model import Apply, Assign, If, Output, Spec, Stmt
 from .emit import (
     Names,
     Writer,
+    audit_module,
     display_path,
     docstring,
     free_names,
@@ -123,7 +124,7 @@ class _Scalar:
         parameters_and_names(w, s, self.names, self.base)
         w("PARAMETERS: Mapping[str, float | int | bool] = MappingProxyType({")
         for p in s.parameters:
-            w(f'"{p.name}": {self.names[p.name]},', 1)
+            w(f'{literal(p.name)}: {self.names[p.name]},', 1)
         w("})")
 
     def support(self) -> None:
@@ -191,8 +192,8 @@ class _Scalar:
         w(self.at(s.failsafe.loc.line))
         w("def failsafe_command() -> dict[str, Any]:")
         w('"""The command for invalid inputs; the discrete state is held."""', 1)
-        items = [f'"{a.target}": {self.render(a.expr)}' for a in s.failsafe.assigns]
-        w.seq("return ", [*items, f'"mode": "{s.failsafe.mode}"', '"failsafe": True'], 1, "{}")
+        items = [f'{literal(a.target)}: {self.render(a.expr)}' for a in s.failsafe.assigns]
+        w.seq("return ", [*items, f'"mode": {literal(s.failsafe.mode)}', '"failsafe": True'], 1, "{}")
 
     def guards(self) -> None:
         w = self.w
@@ -245,7 +246,8 @@ class _Scalar:
         w, s = self.w, self.spec
         w.blank(2)
         w("class Shield:")
-        w(f'"""The shield of \'{s.name}\': one instance per vehicle; see the module docstring."""', 1)
+        w.lines.extend(docstring(f"The shield of '{s.name}': one instance per vehicle; see the module docstring.",
+                                 "    "))
         w()
         w("INPUTS = INPUTS", 1)
         w("OUTPUTS = OUTPUTS", 1)
@@ -264,12 +266,12 @@ class _Scalar:
         w()
         w("def snapshot(self) -> dict[str, Any]:", 1)
         w('"""A copy of the whole discrete state."""', 2)
-        w.seq("return ", [f'"{v.name}": self.{self.names[v.name]}' for v in s.variables], 2, "{}")
+        w.seq("return ", [f'{literal(v.name)}: self.{self.names[v.name]}' for v in s.variables], 2, "{}")
         w()
         w("def restore(self, snapshot: Mapping[str, Any]) -> None:", 1)
         w('"""Set the whole discrete state (every name in ``VARIABLES``)."""', 2)
         for v in s.variables:
-            w(f'self.{self.names[v.name]} = {py_type(v.type)}(snapshot["{v.name}"])', 2)
+            w(f'self.{self.names[v.name]} = {py_type(v.type)}(snapshot[{literal(v.name)}])', 2)
         if not s.variables:
             w("del snapshot", 2)
         w()
@@ -282,7 +284,7 @@ class _Scalar:
         if s.inputs:
             w("try:", 2)
             for i in s.inputs:
-                w(f'{self.names[i.name]} = inputs["{i.name}"]', 3)
+                w(f'{self.names[i.name]} = inputs[{literal(i.name)}]', 3)
             w("except KeyError:", 2)
             w("raise _input_name_error(inputs) from None", 3)
         w(f"if len(inputs) != {len(s.inputs)}:", 2)
@@ -313,7 +315,7 @@ class _Scalar:
                 w("return failsafe_command()", 3)
         for v in s.variables:
             w(f"{self.names[v.name]} = self.{self.names[v.name]}", 2)
-        w(f'mode = "{s.default_state}"', 2)
+        w(f'mode = {literal(s.default_state)}', 2)
         w("try:", 2)
         any_stmt = False
         for r in s.rules:
@@ -327,7 +329,7 @@ class _Scalar:
         w("return failsafe_command()", 3)
         for v in s.variables:
             w(f"self.{self.names[v.name]} = {self.names[v.name]}", 2)
-        items = [f'"{c}": {self.names[c]}' for c in s.commands]
+        items = [f'{literal(c)}: {self.names[c]}' for c in s.commands]
         w.seq("return ", [*items, '"mode": mode', '"failsafe": False'], 2, "{}")
 
     def stmts(self, body: tuple[Stmt, ...], ind: int) -> None:
@@ -343,7 +345,7 @@ class _Scalar:
                 w.comment(f"apply {o.name} ({self.base}:{st.loc.line}): {o.description}", ind)
                 for a in o.assigns:
                     w(f"{self.names[a.target]} = {self.render_inline(a.expr)}", ind, self.at(a.loc.line))
-                w(f'mode = "{o.state}"', ind)
+                w(f'mode = {literal(o.state)}', ind)
             elif isinstance(st, If) and _ternary_shaped(st):
                 # if c: v = a / else: v = b  ->  v = a if c else b (the same evaluation)
                 then, other = st.branches[0][1][0], st.orelse[0]
@@ -381,7 +383,10 @@ class _Scalar:
         body = text.split("from math import @MATH@", 1)[1]
         used = [f for f in ("copysign", "cos", "inf", "isfinite", "isnan", "nan", "radians", "sin", "sqrt")
                 if re.search(rf"\b{f}\b", body)]
-        return text.replace("@MATH@", ", ".join(used))
+        text = text.replace("@MATH@", ", ".join(used))
+        audit_module(text, {"SPEC_NAME": self.spec.name, "SPEC_VERSION": self.spec.version, "SPEC_FILE": self.path},
+                     self.names.map.values())
+        return text
 
 
 def _ternary_shaped(st: If) -> bool:

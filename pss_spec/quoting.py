@@ -1,0 +1,59 @@
+"""The one quoting function per output language for text that comes from a spec.
+
+A spec is data a user may get from someone else; its free text (``name``, ``version``,
+descriptions, notes, the file name) reaches generated Python, Promela, UPPAAL XML, JUnit XML and
+regression-test files. Every such string goes through one of these functions, each of which
+returns text that cannot end the construct it is placed in (string literal, docstring,
+comment, XML text or attribute) and holds no character the target cannot carry. The
+generators then check their own output (``pss_codegen.emit.audit_module``), and
+tests/pss_codegen/test_injection.py holds every text field and the file name against payloads.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from xml.sax.saxutils import escape, quoteattr
+
+__all__ = ["c_comment", "one_line", "py_doc", "py_str", "xml_attr", "xml_text"]
+
+# characters XML 1.0 cannot carry at all (not even as references)
+_XML_BAD = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff\ud800-\udfff]")
+
+
+def one_line(text: str) -> str:
+    """One line of printable text: every whitespace run (newlines, form feeds, Unicode line
+    separators) becomes one space and any other non-printable character its ``\\x..`` escape."""
+    return "".join(ch if ch.isprintable() else ascii(ch)[1:-1] for ch in " ".join(text.split()))
+
+
+def py_str(text: str) -> str:
+    """A Python string literal whose value is exactly ``text``, double-quoted, on one line.
+
+    JSON's escapes (ASCII only) are a subset of Python's, so ``json.dumps`` is such a literal."""
+    return json.dumps(text, ensure_ascii=True)
+
+
+def py_doc(text: str) -> str:
+    """Prose for inside a Python triple-quoted docstring (or after ``#``): :func:`one_line`, then
+    every backslash and double quote escaped, so the docstring cannot be closed from inside."""
+    return one_line(text).replace("\\", "\\\\").replace('"', '\\"')
+
+
+def c_comment(text: str) -> str:
+    """Text for a C-style ``/* ... */`` or ``// ...`` comment (Promela, UPPAAL declarations):
+    one line, and neither ``*/`` nor ``/*`` can occur."""
+    out = one_line(text)
+    while "*/" in out or "/*" in out:
+        out = out.replace("*/", "* /").replace("/*", "/ *")
+    return out
+
+
+def xml_text(text: str) -> str:
+    """XML character data: ``& < >`` escaped, characters XML 1.0 cannot hold as ``\\x..``."""
+    return escape(_XML_BAD.sub(lambda m: ascii(m.group())[1:-1], text))
+
+
+def xml_attr(text: str) -> str:
+    """A quoted XML attribute value (quotes included), as :func:`xml_text` for its characters."""
+    return quoteattr(_XML_BAD.sub(lambda m: ascii(m.group())[1:-1], text))
