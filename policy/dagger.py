@@ -84,6 +84,16 @@ def _samples(rows: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {k: np.stack(v) for k, v in cols.items() if v}
 
 
+def _plans(expert, world, i: int) -> bool:
+    from sim.planner import PlanningFailed
+
+    try:
+        expert._plan(world, i)  # cached: reset() plans the same attempt again for free
+    except PlanningFailed:
+        return False
+    return True
+
+
 def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     from policy.sim_policy import TransformerPolicy, load_model
     from policy.train import TrainConfig, train
@@ -107,12 +117,19 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
     checkpoint = cfg.checkpoint
     previous = out / "dagger.json"
-    history: list[dict[str, object]] = json.loads(previous.read_text())["history"] if first and previous.is_file() else []
+    history: list[dict[str, object]] = []
+    if first and previous.is_file():
+        history = json.loads(previous.read_text())["history"]
     for it in range(first, first + cfg.rounds):
         model = load_model(checkpoint)
         attempts = training_attempts(lot, 1, cfg.attempts_per_slot, cfg.layout_seed + 100 * it)
         world = BatchWorld.build(lot, attempts)
-        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), ExpertPolicy())
+        expert = ExpertPolicy()
+        plannable = [i for i in range(world.n) if _plans(expert, world, i)]
+        if len(plannable) < world.n:  # a start pose the expert cannot park from labels nothing
+            attempts = [attempts[i] for i in plannable]
+            world = BatchWorld.build(lot, attempts)
+        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert)
         res = run_batch(world, drv)
         tsr = float(np.mean(res.judge.outcome == Outcome.TARGET_SUCCESS))
         s = _samples(drv.rows)
@@ -137,6 +154,9 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         checkpoint = str(run_dir / "best.safetensors")
         history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
                         "val": summary["val"], "checkpoint": checkpoint})
+        # written after every iteration, so an interrupted run keeps its history
+        previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
+                                       indent=2) + "\n")
     result = {"config": cfg.__dict__, "history": history, "final": checkpoint}
     (out / "dagger.json").write_text(json.dumps(result, indent=2) + "\n")
     return result

@@ -43,6 +43,7 @@ LINE_LENGTH = 100
 _RESERVED = set(dir(builtins)) | {
     "MappingProxyType", "Mapping", "ThreadPoolExecutor", "pairwise", "os", "copysign", "isnan",
     "concurrent", "collections", "itertools", "types", "typing", "numpy", "__future__", "MODE_DTYPE", "args",
+    "InputShapeError",
     "np", "math", "sqrt", "sin", "cos", "radians", "isfinite", "nan", "inf", "abs", "min", "max",
     "self", "inputs", "arrays", "mask", "snapshot", "mode", "n", "Any", "Shield",
     "BatchShield", "InputNameError", "INPUTS", "OUTPUTS", "PARAMETERS", "MODES", "VARIABLES",

@@ -68,7 +68,7 @@ class PSSParkingEnv(gym.Env):
                 "near_other": int(js.near_other[0]), "outbound_frames": int(js.outbound[0]),
                 "shield_mode": modes[m] if modes else "none",
                 "failsafe": bool(loop.failsafe[0]), "overrides": int(loop.overrides[0]),
-                "attempt": self._attempt}
+                "attempt": self._attempt, "action_failsafe": bool(getattr(self, "_action_failsafe", False))}
 
     def _advance_to_decision(self) -> None:
         loop = self._loop
@@ -103,12 +103,16 @@ class PSSParkingEnv(gym.Env):
     def step(self, action):
         loop = self._loop
         assert loop is not None, "call reset() first"
-        a = np.asarray(action, dtype=np.float64)
         cmd = new_commands(1)
-        cmd["throttle"] = np.clip(a[0], 0, 1)
-        cmd["brake"] = np.clip(a[1], 0, 1)
-        cmd["steer"] = np.clip(a[2], -1, 1)
-        cmd["reverse"] = a[3] > 0.5
+        a = _action(action)
+        self._action_failsafe = a is None
+        if a is None:  # a non-finite or non-numeric action: the fail-safe command (full brake)
+            cmd["throttle"], cmd["brake"], cmd["steer"], cmd["reverse"] = 0.0, 1.0, 0.0, False
+        else:
+            cmd["throttle"] = np.clip(a[0], 0, 1)
+            cmd["brake"] = np.clip(a[1], 0, 1)
+            cmd["steer"] = np.clip(a[2], -1, 1)
+            cmd["reverse"] = a[3] > 0.5
         loop.decide(cmd, np.array([0]))
         loop.end()
         self._advance_to_decision()
@@ -124,6 +128,23 @@ class PSSParkingEnv(gym.Env):
         bev = self._obs()["bev"]
         palette = np.array([[30, 30, 30], [70, 130, 220], [240, 200, 40]], np.uint8)
         return palette[bev[::-1]]  # forward at the top
+
+
+def _action(action) -> np.ndarray | None:
+    """The four action values as float64, or None where any is NaN, infinite or not a number
+    (the caller then applies the fail-safe command). A wrong shape is a caller's mistake and
+    raises ValueError."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        a = None
+    if a is None:
+        if np.shape(np.asarray(action, dtype=object)) != (4,):
+            raise ValueError(f"action must be 4 values (throttle, brake, steer, reverse), got {action!r}")
+        return None
+    if a.shape != (4,):
+        raise ValueError(f"action must have shape (4,), got {a.shape}")
+    return a if bool(np.isfinite(a).all()) else None
 
 
 def register() -> None:

@@ -168,7 +168,7 @@ def _number(v: Any) -> float | None:
         return None
     try:
         r = float(v)
-    except (TypeError, ValueError, OverflowError):
+    except Exception:  # an object whose conversion raises fails safe
         return None
     return r if isfinite(r) else None
 
@@ -195,7 +195,7 @@ def _bool(v: Any) -> bool | None:
     try:
         if v == 0 or v == 1:
             return bool(v)
-    except (TypeError, ValueError):
+    except Exception:  # an object whose comparison raises fails safe
         pass
     return None
 

@@ -29,7 +29,16 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["INPUTS", "MODES", "OUTPUTS", "PARAMETERS", "VARIABLES", "BatchShield", "InputNameError"]
+__all__ = [
+    "INPUTS",
+    "MODES",
+    "OUTPUTS",
+    "PARAMETERS",
+    "VARIABLES",
+    "BatchShield",
+    "InputNameError",
+    "InputShapeError",
+]
 
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
@@ -173,15 +182,66 @@ def _input_name_error(arrays: Mapping[str, Any]) -> InputNameError:
     return InputNameError(f"{'; '.join(parts)}; expected exactly: {', '.join(INPUTS)}")
 
 
-def _lanes(a: Any, n: int) -> np.ndarray:
-    a = np.asarray(a)
-    return a if a.shape == (n,) else np.broadcast_to(a, (n,))
+class InputShapeError(ValueError):
+    """An input is neither one value nor one value per lane (an API mistake, not a value)."""
 
 
-def _real(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _objects(a: Any) -> np.ndarray:
+    """One object per element of a sequence numpy cannot stack (ragged, or raising)."""
+    try:
+        items = list(a)
+    except Exception:  # not a sequence at all: one value for every lane
+        out = np.empty((), dtype=object)
+        out[()] = a
+        return out
+    out = np.empty(len(items), dtype=object)
+    for i, x in enumerate(items):
+        out[i] = x
+    return out
+
+
+def _lanes(a: Any, n: int, name: str = "") -> np.ndarray:
+    """One value per lane, or one value broadcast; any other shape is an InputShapeError."""
+    try:
+        v = np.asarray(a)
+    except Exception:  # a ragged sequence, or elements whose conversion raises
+        v = _objects(a)
+    if v.shape == (n,):
+        return v
+    if v.ndim == 0:
+        return np.broadcast_to(v, (n,))
+    raise InputShapeError(f"input {name!r} has shape {v.shape}; expected ({n},) or one value")
+
+
+def _number(x: Any) -> float:
+    """One lane of an object array as the scalar runtime reads it: a finite float or NaN."""
+    if isinstance(x, (str, bytes, bool)) or type(x).__name__ in ("bool_", "bool"):
+        return np.nan
+    try:
+        r = float(x)
+    except Exception:  # objects whose conversion raises fail safe in their lane
+        return np.nan
+    return r if np.isfinite(r) else np.nan
+
+
+def _flag(x: Any) -> tuple[bool, bool]:
+    """One lane of an object array as a bool input: (value, valid), as the scalar runtime."""
+    if isinstance(x, (str, bytes)):
+        return False, False
+    try:
+        if x == 0 or x == 1:
+            return bool(x), True
+    except Exception:  # objects whose comparison raises fail safe in their lane
+        pass
+    return False, False
+
+
+def _real(a: Any, lo: float, hi: float, n: int, name: str = "") -> tuple[np.ndarray, np.ndarray]:
     """A real input as float64 lanes, and where it is finite and within [lo, hi]."""
-    v = _lanes(a, n)
-    if v.dtype.kind not in "iuf":  # flags and strings are not numbers
+    v = _lanes(a, n, name)
+    if v.dtype.kind == "O":  # mixed lanes (None, Fraction, ...): each lane on its own
+        v = np.fromiter((_number(x) for x in v), dtype=np.float64, count=n)
+    elif v.dtype.kind not in "iuf":  # flags and strings are not numbers
         return np.zeros(n), np.zeros(n, dtype=np.bool_)
     if v.dtype != np.float64:
         v = v.astype(np.float64)
@@ -190,10 +250,12 @@ def _real(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]
     return v, ok
 
 
-def _int(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _int(a: Any, lo: float, hi: float, n: int, name: str = "") -> tuple[np.ndarray, np.ndarray]:
     """An int input as int64 lanes, and where it is integral and within [lo, hi]."""
-    v = _lanes(a, n)
-    if v.dtype.kind not in "iuf":  # flags and strings are not numbers
+    v = _lanes(a, n, name)
+    if v.dtype.kind == "O":  # mixed lanes: each lane on its own
+        v = np.fromiter((_number(x) for x in v), dtype=np.float64, count=n)
+    elif v.dtype.kind not in "iuf":  # flags and strings are not numbers
         return np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.bool_)
     f = v.astype(np.float64)  # as the interpreter: float(v), then int
     ok = f >= lo
@@ -203,11 +265,14 @@ def _int(a: Any, lo: float, hi: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.where(ok, f, 0.0).astype(np.int64), ok
 
 
-def _bool(a: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _bool(a: Any, n: int, name: str = "") -> tuple[np.ndarray, np.ndarray]:
     """A bool input as bool lanes, and where it is a bool or a number equal to 0 or 1."""
-    v = _lanes(a, n)
+    v = _lanes(a, n, name)
     if v.dtype.kind == "b":
         return v, np.ones(n, dtype=np.bool_)
+    if v.dtype.kind == "O":  # mixed lanes: each lane on its own
+        pairs = np.array([_flag(x) for x in v], dtype=np.bool_).reshape(n, 2)
+        return pairs[:, 0].copy(), pairs[:, 1].copy()
     if v.dtype.kind not in "iuf":
         return np.zeros(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
     one = v == 1
@@ -373,6 +438,8 @@ class BatchShield:
             return self._step(arrays)
         if len(arrays) != 12 or any(name not in arrays for name in INPUTS):
             raise _input_name_error(arrays)
+        # shapes are checked (and lists made arrays) once, before the lanes are split
+        arrays = {name: _lanes(a, self.n, name) for name, a in arrays.items()}
         cuts = [self.n * i // k for i in range(k + 1)]
         jobs = []
         for lo, hi in pairwise(cuts):
@@ -390,7 +457,7 @@ class BatchShield:
             part.steer_set = self.steer_set[lo:hi]
             part.forced_reverse = self.forced_reverse[lo:hi]
             part.forced_reverse_step = self.forced_reverse_step[lo:hi]
-            sub = {name: (a[lo:hi] if np.ndim(a) else a) for name, a in arrays.items()}
+            sub = {name: a[lo:hi] for name, a in arrays.items()}
             jobs.append(_pool(k).submit(part._step, sub))
         outs = [j.result() for j in jobs]
         return {key: np.concatenate([o[key] for o in outs]) for key in OUTPUTS}
@@ -417,29 +484,29 @@ class BatchShield:
             raise _input_name_error(arrays)
         with np.errstate(all="ignore"):
             ok = np.ones(n, dtype=np.bool_)
-            x, _ok = _real(x, -100000.0, 100000.0, n)
+            x, _ok = _real(x, -100000.0, 100000.0, n, "x")
             ok &= _ok
-            y, _ok = _real(y, -100000.0, 100000.0, n)
+            y, _ok = _real(y, -100000.0, 100000.0, n, "y")
             ok &= _ok
-            yaw, _ok = _real(yaw, -720.0, 720.0, n)
+            yaw, _ok = _real(yaw, -720.0, 720.0, n, "yaw")
             ok &= _ok
-            vx, _ok = _real(vx, -200.0, 200.0, n)
+            vx, _ok = _real(vx, -200.0, 200.0, n, "vx")
             ok &= _ok
-            vy, _ok = _real(vy, -200.0, 200.0, n)
+            vy, _ok = _real(vy, -200.0, 200.0, n, "vy")
             ok &= _ok
-            vz, _ok = _real(vz, -200.0, 200.0, n)
+            vz, _ok = _real(vz, -200.0, 200.0, n, "vz")
             ok &= _ok
-            x_goal, _ok = _real(x_goal, -100000.0, 100000.0, n)
+            x_goal, _ok = _real(x_goal, -100000.0, 100000.0, n, "x_goal")
             ok &= _ok
-            gear, _ok = _int(gear, -1.0, 100.0, n)
+            gear, _ok = _int(gear, -1.0, 100.0, n, "gear")
             ok &= _ok
-            throttle, _ok = _real(throttle, 0.0, 1.0, n)
+            throttle, _ok = _real(throttle, 0.0, 1.0, n, "throttle")
             ok &= _ok
-            brake, _ok = _real(brake, 0.0, 1.0, n)
+            brake, _ok = _real(brake, 0.0, 1.0, n, "brake")
             ok &= _ok
-            steer, _ok = _real(steer, -1.0, 1.0, n)
+            steer, _ok = _real(steer, -1.0, 1.0, n, "steer")
             ok &= _ok
-            reverse, _ok = _bool(reverse, n)
+            reverse, _ok = _bool(reverse, n, "reverse")
             ok &= _ok
             # speed [km/h]: Speed as 3.6 times the 3-D magnitude of the world velocity (pss.yaml:65)
             speed = np.sqrt(vx * vx + vy * vy + vz * vz) * 3.6

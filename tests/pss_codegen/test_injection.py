@@ -225,21 +225,23 @@ def test_spec_names_never_shadow_the_runtime(old: str, new: str) -> None:
 def _names_that_matter(src: str, mine: set[str]) -> set[str]:
     """Identifiers of the generated module a spec name could collide with: module-level names,
     globals and builtins any function reads, attributes of ``self``, and the locals of every
-    function that also holds spec names as locals (``ok``, ``mode``, ``n``...). Locals of helpers
-    that hold no spec name (``_div``'s ``a``) cannot collide. Scopes from :mod:`symtable`."""
+    function the generator writes spec names into (``ok``, ``mode``, ``n``...). The locals of the
+    fixed private helpers (``_div``'s ``a``, ``_objects``' ``items``) cannot collide: spec names
+    never reach them. Scopes from :mod:`symtable`."""
     import symtable
 
     out: set[str] = set()
     top = symtable.symtable(src, "<generated>", "exec")
     out |= {s.get_name() for s in top.get_symbols() if s.is_assigned() or s.is_imported()}
-    stack = list(top.get_children())
+    stack = [(t, True) for t in top.get_children()]
     while stack:
-        t = stack.pop()
-        stack.extend(t.get_children())
+        t, at_top = stack.pop()
+        helper = at_top and t.get_name().startswith("_")
+        stack.extend((c, False) for c in t.get_children())
         syms = t.get_symbols()
         out |= {s.get_name() for s in syms if s.is_global()}
         local = {s.get_name() for s in syms if s.is_local()}
-        if str(t.get_type()).lower().endswith("function") and local & mine:
+        if str(t.get_type()).lower().endswith("function") and local & mine and not helper:
             out |= local
     for node in ast.walk(ast.parse(src)):
         if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "self":
@@ -256,7 +258,7 @@ def test_every_name_the_generator_writes_is_reserved(name: str) -> None:
     spec = load(ROOT / "pss_spec" / "specs" / name)
     mine = set(Names(spec).map.values())
     for src in (generate_scalar(spec), generate_batch(spec)):
-        fixed = {n for n in _names_that_matter(src, mine) - mine if not n.startswith("_")}
+        fixed = {n for n in _names_that_matter(src, mine) - mine if n.isidentifier() and not n.startswith("_")}
         assert fixed <= _RESERVED, sorted(fixed - _RESERVED)
 
 

@@ -31,3 +31,24 @@ def test_registered_and_episode():
     assert info["frames"] == 30 + 3 * total
     assert obs["ego_motion"][0] > 0.0
     env.close()
+
+
+def test_non_finite_actions_are_the_failsafe_command():
+    """Issue 12: NaN went through np.clip into the pose and a NaN reverse flag became False."""
+    import pytest
+
+    env = PSSParkingEnv()
+    env.reset(seed=3, options={"slot": "2-9", "pose": 0})
+    for _ in range(3):
+        env.step(np.array([0.5, 0.0, 0.0, 0.0]))
+    for bad in ([np.nan, 0, 0, 0], [0.5, 0, np.inf, 0], [0.5, 0, 0, np.nan], [None, 0, 0, 0], ["x", 0, 0, 0],
+                [[1, 2], 3, 4, 5]):
+        obs, _r, _t, _tr, info = env.step(bad)
+        assert info["action_failsafe"] is True
+        assert np.isfinite(obs["ego_motion"]).all() and np.isfinite(obs["target_point"]).all()
+    obs, _r, _t, _tr, info = env.step(np.array([0.0, 0.0, 0.0, 0.0]))
+    assert info["action_failsafe"] is False
+    assert abs(float(obs["ego_motion"][0])) < 0.5  # five ticks of full brake stopped the car
+    for wrong in ([0.1, 0.2], np.zeros((2, 4)), 0.5):
+        with pytest.raises(ValueError, match="action must"):
+            env.step(wrong)
