@@ -6,7 +6,9 @@
   pss-policy ship     --from DIR/best.safetensors [--to policy/weights/bev_small.safetensors]
   pss-policy info     [--model bev_small|e2e_parking] [--checkpoint FILE]
 
-Exit codes: 0 success, 1 runtime failure, 2 usage error (one line, no traceback).
+Exit codes: 0 success; 2 usage error (a bad number, a missing file, an output path that cannot
+be written, a checkpoint that does not load): one line, no traceback, found before the work
+starts; 4 internal error (one line; PSS_DEBUG=1 shows the traceback).
 """
 
 from __future__ import annotations
@@ -16,12 +18,21 @@ import json
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
-__all__ = ["main"]
+from pss_spec.clitools import (
+    OneLineParser,
+    UsageError,
+    at_least,
+    check_input_file,
+    check_output_dir,
+    check_output_file,
+    cli_main,
+    exit_codes_epilog,
+    positive,
+)
 
-
-class UsageError(RuntimeError):
-    pass
+__all__ = ["UsageError", "main"]
 
 
 def _version() -> str:
@@ -34,17 +45,29 @@ def _version() -> str:
 
 
 def _out_dir(path: str) -> Path:
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise UsageError(f"--out {path}: exists and is not a directory")
-    return p
+    return check_output_dir(path, "--out")
+
+
+def _load_checkpoint(path: str, option: str) -> Any:
+    """The model of a safetensors checkpoint; a file that does not load strictly is a usage error."""
+    from policy.sim_policy import load_model
+
+    check_input_file(path, option)
+    try:
+        return load_model(path)
+    except Exception as exc:  # not safetensors, other keys or shapes, a bad side-car JSON
+        raise UsageError(f"{option} {path} does not load as a policy checkpoint: {type(exc).__name__}: {exc}"
+                         ) from None
 
 
 def _cmd_gen_data(args: argparse.Namespace) -> int:
     from policy.data import DataConfig, generate
 
-    if args.train_rounds < 1 or args.val_rounds < 0 or args.samples < 1:
-        raise UsageError("--train-rounds and --samples must be >= 1, --val-rounds >= 0")
+    at_least("--train-rounds", args.train_rounds, 1)
+    at_least("--val-rounds", args.val_rounds, 0)
+    at_least("--samples", args.samples, 1)
+    at_least("--seed", args.seed, 0)
+    positive("--save-rot-deg", args.save_rot_deg)
     cfg = DataConfig(train_rounds=args.train_rounds, val_rounds=args.val_rounds, samples_per_slot=args.samples,
                      seed=args.seed, save_rot_deg=args.save_rot_deg)
     m = generate(_out_dir(args.out), cfg, progress=not args.quiet)
@@ -57,14 +80,19 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
     if not (Path(args.data) / "manifest.json").is_file():
         raise UsageError(f"--data {args.data}: no manifest.json (run `pss-policy gen-data` first)")
-    if args.epochs < 1 or args.batch < 1:
-        raise UsageError("--epochs and --batch must be >= 1")
+    for opt, value in (("--epochs", args.epochs), ("--batch", args.batch), ("--threads", args.threads),
+                       ("--val-batches", args.val_batches), ("--max-steps", args.max_steps)):
+        at_least(opt, value, 1)
+    for opt, value in (("--seed", args.seed), ("--start-repeat", args.start_repeat)):
+        at_least(opt, value, 0)
+    positive("--lr", args.lr)
+    at_least("--hint-jitter", args.hint_jitter, 0.0)
+    if args.init is not None:
+        check_input_file(args.init, "--init")
     cfg = TrainConfig(data=args.data, out=str(_out_dir(args.out)), epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, val_batches=args.val_batches,
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
                       start_repeat=args.start_repeat)
-    if args.init is not None and not Path(args.init).is_file():
-        raise UsageError(f"--init {args.init}: no such file")
     summary = train(cfg, resume=args.resume, progress=not args.quiet)
     print(f"best epoch {summary['epoch']}: val_loss {summary['val']['val_loss']:.4f}; "
           f"wrote {args.out}/best.safetensors, last.pt, log.jsonl, loss_curves.png")
@@ -78,8 +106,17 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
         raise UsageError(f"--data {args.data}: no manifest.json")
     if not Path(args.checkpoint).is_file():
         raise UsageError(f"--checkpoint {args.checkpoint}: no such file")
+    for opt, value in (("--epochs", args.epochs), ("--batch", args.batch)):
+        at_least(opt, value, 1)
+    at_least("--seed", args.seed, 0)
     cfg = DaggerConfig(data=args.data, checkpoint=args.checkpoint, out=str(_out_dir(args.out)),
-                       rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed)
+                       rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed,
+                       attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
+                       threads=args.threads)
+    if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
+                                                                         and args.max_steps < 1):
+        raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
+    _load_checkpoint(args.checkpoint, "--checkpoint")  # a file that does not load is a usage error, now
     summary = dagger(cfg, progress=not args.quiet)
     print(json.dumps(summary, indent=2))
     return 0
@@ -89,11 +126,9 @@ def _cmd_ship(args: argparse.Namespace) -> int:
     src = Path(args.src)
     if not src.is_file():
         raise UsageError(f"--from {args.src}: no such file")
-    dst = Path(args.to)
+    dst = check_output_file(args.to, "--to")
+    _load_checkpoint(args.src, "--from")  # refuse a file that does not load strictly
     dst.parent.mkdir(parents=True, exist_ok=True)
-    from policy.sim_policy import load_model
-
-    load_model(src)  # refuse a file that does not load strictly
     shutil.copyfile(src, dst)
     side = src.with_suffix(".json")
     if side.is_file():
@@ -107,11 +142,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from policy.model import n_parameters
 
     if args.checkpoint is not None:
-        from policy.sim_policy import load_model
-
         if not Path(args.checkpoint).is_file():
             raise UsageError(f"--checkpoint {args.checkpoint}: no such file")
-        model = load_model(args.checkpoint)
+        model = _load_checkpoint(args.checkpoint, "--checkpoint")
     else:
         model = build_model(args.model)
     sd = model.state_dict()
@@ -121,8 +154,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="pss-policy", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = OneLineParser(prog="pss-policy", description=__doc__, epilog=exit_codes_epilog(),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     fmt = argparse.ArgumentDefaultsHelpFormatter
@@ -162,6 +195,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--epochs", type=int, default=2, help="fine-tuning epochs per iteration")
     d.add_argument("--batch", type=int, default=32)
     d.add_argument("--seed", type=int, default=7)
+    d.add_argument("--attempts-per-slot", type=int, default=6, help="rollouts per training slot and iteration")
+    d.add_argument("--max-steps", type=int, default=None, help="cap the fine-tuning steps per epoch")
+    d.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     s = sub.add_parser("ship", help="copy a trained checkpoint into the package", formatter_class=fmt)
@@ -175,15 +211,10 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+@cli_main("pss-policy")  # UsageError: one line, exit 2; a broken pipe is quiet; anything else exit 4
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except UsageError as exc:
-        print(f"pss-policy: error: {exc}", file=sys.stderr)
-        return 2
-    except BrokenPipeError:  # pragma: no cover - e.g. `pss-policy info | head -1`
-        return 0
+    return int(args.func(args))
 
 
 if __name__ == "__main__":

@@ -6,30 +6,41 @@
 "Transforming a spec").
 
 Exit codes: 0 no error-level finding; 1 error-level findings (a property refuted or an
-``expect:`` not met); 2 invalid spec (printed as file:line:col) or bad usage; 3 some verdict
-unknown (solver timeout, truncated exploration, unreplayable counterexample) and no error.
+``expect:`` not met); 2 invalid spec (printed as file:line:col; with ``--format
+json|sarif|junit`` the report is still a valid document of that format) or bad usage (one
+line, checked before any work: limits, ``-o``, ``--save-traces``, ``--diagram``); 3 some verdict
+unknown (solver timeout, truncated exploration, unreplayable counterexample) and no error;
+4 internal error (one line; ``PSS_DEBUG=1`` prints the traceback; :mod:`pss_spec.clitools`).
 """
 
 from __future__ import annotations
 
-import argparse
+import json
 import sys
 from pathlib import Path
 
 from pss_spec import DEFAULT_SPEC, SpecError, ablate, load, with_parameters
+from pss_spec.clitools import (
+    OneLineParser,
+    at_least,
+    check_output_dir,
+    check_output_file,
+    cli_main,
+    exit_codes_epilog,
+    write_output,
+)
+from pss_spec.quoting import xml_attr, xml_text
 
 from .check import ANALYSES, run_check
-from .report import render
+from .report import SCHEMA_VERSION, _artifact, _short, render
 from .traces import write_traces
 
-__all__ = ["main", "parse_assignments"]
+__all__ = ["main", "parse_assignments", "render_spec_error"]
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"pss-check: error: {message}", file=sys.stderr)
-        raise SystemExit(2)
+_Parser = OneLineParser  # one line on stderr and exit 2 for a bad command line
+#: Image suffixes ``--diagram`` can draw (matplotlib's savefig picks the format by suffix).
+DIAGRAM_SUFFIXES = (".svg", ".png", ".pdf")
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:
@@ -46,8 +57,11 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
     return out
 
 
+@cli_main("pss-check")
 def main(argv: list[str] | None = None) -> int:
-    ap = _Parser(prog="pss-check", description="Check a PSS spec: overlaps, reachability, properties.")
+    ap = _Parser(prog="pss-check", description="Check a PSS spec: overlaps, reachability, properties.",
+                 epilog=exit_codes_epilog("1 a property is refuted or an expect: is not met",
+                                          "3 no error, but some verdict is unknown"))
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
     ap.add_argument("--only", nargs="+", choices=ANALYSES, metavar="ANALYSIS",
@@ -57,11 +71,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-states", type=int, default=200_000,
                     help="exact-exploration budget in states (default 200000); beyond it, proofs come from "
                     "the compositional over-approximation")
-    ap.add_argument("--timeout-ms", type=int, default=10_000, help="z3 timeout per query")
-    ap.add_argument("-o", "--output", type=Path, help="write the report here instead of stdout")
+    ap.add_argument("--timeout-ms", type=int, default=10_000, help="z3 timeout per query (default 10000)")
+    ap.add_argument("-o", "--output", type=Path,
+                    help="write the report here instead of stdout, making missing folders")
     ap.add_argument("--diagram", type=Path, metavar="FILE",
                     help="draw the operational-state diagram (modes and the mode changes the exploration "
-                    "saw) to FILE (.svg or .png)")
+                    "saw) to FILE (.svg, .png or .pdf)")
     ap.add_argument("--ablate", action="append", default=[], metavar="NAME",
                     help="remove an ablation set (target_alignment, speed_limit, geofencing) or one element "
                     "(rule:ID, guard:NAME, output:NAME, property:ID) before checking; repeatable")
@@ -72,20 +87,28 @@ def main(argv: list[str] | None = None) -> int:
         values = parse_assignments(args.set_params)
     except ValueError as exc:
         ap.error(str(exc))
+    # everything the command line can get wrong is found before the (possibly long) check
+    at_least("--max-states", args.max_states, 1)
+    at_least("--timeout-ms", args.timeout_ms, 1)
+    if args.output:
+        check_output_file(args.output, "-o")
+    if args.save_traces:
+        check_output_dir(args.save_traces, "--save-traces")
+    if args.diagram:
+        check_output_file(args.diagram, "--diagram", DIAGRAM_SUFFIXES)
     try:
-        spec = with_parameters(ablate(load(args.spec), args.ablate, origin="--ablate"), values, origin="--set")
+        # a Path, so that a missing file or a folder is reported as such, never read as YAML text
+        spec = with_parameters(ablate(load(Path(args.spec)), args.ablate, origin="--ablate"), values, origin="--set")
     except SpecError as exc:
         print(str(exc), file=sys.stderr)
+        if args.format != "text":  # CI still gets a document of the format it asked for
+            _emit(render_spec_error(exc, args.format), args.output)
         return 2
     except OSError as exc:
         print(f"pss-check: error: {exc}", file=sys.stderr)
         return 2
     result = run_check(spec, tuple(args.only) if args.only else ANALYSES, args.max_states, args.timeout_ms)
-    text = render(result, args.format, args.timings)
-    if args.output:
-        args.output.write_text(text)
-    else:
-        sys.stdout.write(text)
+    _emit(render(result, args.format, args.timings), args.output)
     if args.save_traces:
         write_traces(spec, result.verdicts, args.save_traces)
     if args.diagram:
@@ -96,6 +119,58 @@ def main(argv: list[str] | None = None) -> int:
         draw(st.get("mode_transitions", {}), {s.name: s.title for s in spec.states}, args.diagram,
              f"{spec.name}: mode changes seen in the {scope}")
     return result.exit_code
+
+
+def render_spec_error(exc: SpecError, fmt: str) -> str:
+    """The report of a spec that did not load (exit 2), in ``fmt`` (json, sarif or junit), so
+    that a CI step that uploads the report still gets a valid document: every diagnostic is an
+    error-level finding, there are no properties."""
+    diags = exc.diagnostics
+    first = diags[0].file if diags else "<spec>"
+    if fmt == "json":
+        doc = {
+            "schema": SCHEMA_VERSION,
+            "spec": {"file": first, "name": None, "version": None, "sha256": None},
+            "exit_code": 2, "stats": {"spec_error": True}, "timings": {},
+            "findings": [{"severity": "error", "code": d.code, "message": d.message, "file": d.file,
+                          "line": d.line, "col": d.col, "details": [d.hint] if d.hint else [], "data": {}}
+                         for d in diags],
+            "properties": [],
+        }
+        return json.dumps(doc, indent=2) + "\n"
+    if fmt == "sarif":
+        codes = sorted({d.code for d in diags})
+        return json.dumps({
+            "$schema": "https://json.schemastore.org/sarif-2.1.0.json",
+            "version": "2.1.0",
+            "runs": [{
+                "tool": {"driver": {"name": "pss-check", "informationUri": "https://example.invalid/pss-toolkit",
+                                    "rules": [{"id": c, "shortDescription": {"text": c}} for c in codes]}},
+                "invocations": [{"executionSuccessful": False, "exitCode": 2}],
+                "results": [{
+                    "ruleId": d.code,
+                    "level": "error",
+                    "message": {"text": d.message + (f"\nhint: {d.hint}" if d.hint else "")},
+                    "locations": [{"physicalLocation": {
+                        "artifactLocation": _artifact(d.file),
+                        "region": {"startLine": max(d.line, 1), "startColumn": max(d.col, 1)}}}],
+                } for d in diags],
+            }],
+        }, indent=2) + "\n"
+    if fmt == "junit":
+        body = xml_text(str(exc))
+        msg = xml_attr(f"invalid spec: {diags[0].message}" if diags else "invalid spec")
+        return ('<?xml version="1.0" encoding="UTF-8"?>\n<testsuite name="pss-check" tests="1" failures="0" '
+                f'errors="1">\n  <testcase classname={xml_attr(_short(first))} name="spec">'
+                f"<error message={msg}>{body}</error></testcase>\n</testsuite>\n")
+    raise ValueError(f"no document format {fmt!r}")
+
+
+def _emit(text: str, output: Path | None) -> None:
+    if output:
+        write_output(output, text, "-o")
+    else:
+        sys.stdout.write(text)
 
 
 if __name__ == "__main__":  # pragma: no cover

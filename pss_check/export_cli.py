@@ -1,17 +1,19 @@
 """``python -m pss_check.export_cli SPEC --to promela|uppaal -o FILE``: export a spec's tick,
 with pss-check's input abstraction, to SPIN (Promela) or UPPAAL (XML).
 
-Exit codes: 0 written; 2 invalid spec, bad usage, or a construct the finite model cannot
-express (the :class:`~pss_check.export_promela.ExportError` message is printed).
+Exit codes: 0 written; 2 invalid spec, bad usage (an ``-o`` that cannot be written; its
+missing folders are made), or a construct the finite model cannot express (the
+:class:`~pss_check.export_promela.ExportError` message is printed); 4 internal error
+(:mod:`pss_spec.clitools`).
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 from pss_spec import DEFAULT_SPEC, SpecError, load
+from pss_spec.clitools import OneLineParser, check_output_file, cli_main, exit_codes_epilog, write_output
 
 from .abstract import Unsupported
 from .export_promela import ExportError, build_model, export_promela
@@ -27,15 +29,18 @@ def export(spec_path: str | Path, to: str) -> str:
     return export_promela(spec, model) if to == "promela" else export_uppaal(spec, model)
 
 
+@cli_main("pss-check-export")
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="pss-check-export",
-                                 description="Export a PSS spec to Promela (SPIN) or UPPAAL XML.")
+    ap = OneLineParser(prog="pss-check-export", description="Export a PSS spec to Promela (SPIN) or UPPAAL XML.",
+                       epilog=exit_codes_epilog(usage="bad usage, invalid spec, or what the model cannot express"))
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--to", choices=("promela", "uppaal"), required=True, help="target checker")
-    ap.add_argument("-o", "--output", type=Path, help="write here instead of stdout")
+    ap.add_argument("-o", "--output", type=Path, help="write here instead of stdout, making missing folders")
     args = ap.parse_args(argv)
+    if args.output:
+        check_output_file(args.output, "-o")  # before the work
     try:
-        text = export(args.spec, args.to)
+        text = export(Path(args.spec), args.to)  # a Path: a missing file or a folder is never YAML text
     except SpecError as exc:
         print(str(exc), file=sys.stderr)
         return 2
@@ -46,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pss-check-export: error: {exc}", file=sys.stderr)
         return 2
     if args.output:
-        args.output.write_text(text)
+        write_output(args.output, text, "-o")
     else:
         sys.stdout.write(text)
     return 0

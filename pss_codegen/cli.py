@@ -2,7 +2,8 @@
 
 Exit codes: 0 success (or, with ``--check``, OUT is up to date); 1 ``--check`` found OUT
 missing or different from what SPEC generates (one line on stderr says why); 2 the spec is
-invalid or the command line is wrong (compiler-style diagnostics on stderr).
+invalid or the command line is wrong (compiler-style diagnostics on stderr), or OUT cannot be
+written (its missing folders are made); 4 internal error (:mod:`pss_spec.clitools`).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from pss_spec import SpecError, load
+from pss_spec.clitools import OneLineParser, check_output_file, cli_main, exit_codes_epilog, write_output
 
 from .batch import generate_batch
 from .emit import GENERATOR_VERSION
@@ -24,12 +26,14 @@ EXIT_OK, EXIT_STALE, EXIT_ERROR = 0, 1, 2
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="pss-codegen",
         description="Generate the plain-Python shield (default) or the numpy batch shield from a PSS spec.",
+        epilog=exit_codes_epilog("1 --check: OUT is missing or stale"),
     )
     p.add_argument("spec", metavar="SPEC", help="the spec file (YAML)")
-    p.add_argument("-o", "--output", metavar="OUT", help="write the module here (default: stdout)")
+    p.add_argument("-o", "--output", metavar="OUT",
+                   help="write the module here, making missing folders (default: stdout)")
     p.add_argument("--batch", action="store_true", help="generate the numpy BatchShield module instead")
     p.add_argument("--check", action="store_true",
                    help="do not write: exit 1 when OUT differs from what SPEC generates")
@@ -37,8 +41,11 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+@cli_main("pss-codegen")
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.output and not args.check:
+        check_output_file(args.output, "-o")  # before the work: exit 2 in one line
     try:
         spec = load(Path(args.spec))
     except SpecError as exc:
@@ -63,7 +70,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return EXIT_STALE
         return EXIT_OK
     if args.output:
-        Path(args.output).write_text(source, encoding="utf-8")
+        write_output(args.output, source, "-o")
     else:
         sys.stdout.write(source)
     return EXIT_OK

@@ -6,10 +6,11 @@
              [--checkpoint FILE] [--rounds-per-unit N]
              [--no-lamp-posts] [--no-curbs] [--quiet]
 
-Exit codes: 0 the report was written; 1 a run failed (one line; PSS_EVAL_DEBUG=1 re-raises with the
-traceback); 2 bad usage (an unknown configuration,
-policy or fault, bad --rounds/--tasks/--jobs, an --out that is a file or cannot be written,
-Ray missing), reported in one line before any work starts. docs/eval.md describes it all.
+Exit codes: 0 the report was written; 1 a run failed (one line; PSS_DEBUG=1 or PSS_EVAL_DEBUG=1 adds
+the traceback); 2 bad usage (an unknown configuration, policy or fault, bad
+--rounds/--tasks/--jobs/--seed, an --out that is a file or cannot be written, a missing checkpoint, Ray
+missing), reported in one line before any work starts; 4 internal error (one line, PSS_DEBUG=1
+for the traceback). docs/eval.md describes it all.
 """
 
 from __future__ import annotations
@@ -18,15 +19,14 @@ import argparse
 import os
 import sys
 import time
+import traceback
 from pathlib import Path
+
+from pss_spec.clitools import UsageError, at_least, cli_main, debug_enabled, exit_codes_epilog, output_dir_problem
 
 from .configs import Config, fault_names, select, standard_configs
 
-__all__ = ["main"]
-
-
-class UsageError(Exception):
-    """A command-line value that cannot be used (exit 2)."""
+__all__ = ["UsageError", "check_out", "main"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -46,24 +46,12 @@ def _positive(name: str, text: str) -> int:
 
 def check_out(path: Path) -> str | None:
     """Why `path` cannot be the output folder, or None when it can (nothing is created)."""
-    if path.exists():
-        if not path.is_dir():
-            return f"--out {path} exists and is not a directory"
-        if not os.access(path, os.W_OK | os.X_OK):
-            return f"--out {path} is not writable"
-        return None
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        return f"--out {path} cannot be created: {parent} is not a directory"
-    if not os.access(parent, os.W_OK | os.X_OK):
-        return f"--out {path} cannot be created: {parent} is not writable"
-    return None
+    return output_dir_problem(path, "--out")
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = _Parser(prog="pss-eval", description="Rerun the PSS paper's closed-loop study in the simulator.")
+    ap = _Parser(prog="pss-eval", description="Rerun the PSS paper's closed-loop study in the simulator.",
+                 epilog=exit_codes_epilog("1 a run failed (a worker's exception, in one line)"))
     ap.add_argument("--policy", default="transformer", help="transformer (default) | expert | module:factory")
     ap.add_argument("--configs", action="append", default=None, metavar="NAMES",
                     help="configurations or groups (main, ablations, sweep, faults, all), comma-separated or "
@@ -130,10 +118,12 @@ def _configs(args: argparse.Namespace) -> list[Config]:
     return chosen
 
 
+@cli_main("pss-eval")
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         args = _parser().parse_args(argv)
+        at_least("--seed", args.seed, 0)
         rounds = _positive("--rounds", args.rounds)
         jobs = _positive("--jobs", args.jobs)
         tasks = _positive("--tasks", args.tasks) if args.tasks is not None else None
@@ -165,9 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         res = run_study(plan, executor, progress=not args.quiet)
     except Exception as exc:  # a worker's failure (e.g. a policy that cannot load its weights)
-        if os.environ.get("PSS_EVAL_DEBUG"):
-            raise
-        print(f"pss-eval: error: run failed: {type(exc).__name__}: {exc} (PSS_EVAL_DEBUG=1 shows the traceback)",
+        if debug_enabled() or os.environ.get("PSS_EVAL_DEBUG"):
+            traceback.print_exc()
+        msg = " ".join(str(exc).split())
+        print(f"pss-eval: error: run failed: {type(exc).__name__}: {msg} (PSS_DEBUG=1 shows the traceback)",
               file=sys.stderr)
         return 1
     finally:

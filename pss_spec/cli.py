@@ -1,16 +1,18 @@
 """``pss-spec [SPEC] [--json]``: validate a spec and print a summary of its model.
 
-Exit codes: 0 valid; 2 invalid spec (diagnostics on stderr, ``file:line:col``) or bad usage.
+Exit codes: 0 valid; 2 invalid spec (diagnostics on stderr, ``file:line:col``), a missing file or
+a directory given as SPEC, or bad usage; 4 internal error (:mod:`pss_spec.clitools`).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import DEFAULT_SPEC, SpecError, load
+from .clitools import OneLineParser, cli_main, exit_codes_epilog
 from .model import Apply, Assign, If, Spec, Stmt
 from .printer import show
 
@@ -63,13 +65,15 @@ def summary(spec: Spec) -> str:
     return "\n".join(out)
 
 
+@cli_main("pss-spec")
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="pss-spec", description="Validate a PSS spec and summarise it.")
+    ap = OneLineParser(prog="pss-spec", description="Validate a PSS spec and summarise it.",
+                       epilog=exit_codes_epilog())
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON")
     args = ap.parse_args(argv)
     try:
-        spec = load(args.spec)
+        spec = load(Path(args.spec))  # a Path: a missing file or a folder is an error, never YAML text
     except SpecError as exc:
         print(exc, file=sys.stderr)
         return 2

@@ -1,6 +1,8 @@
 """`pss-sim`: evaluate a policy on the replica lot, record demonstrations, draw pictures.
 
-Exit codes: 0 success, 1 runtime failure, 2 usage error (unknown policy, missing shield).
+Exit codes: 0 success; 2 usage error (an unknown policy, a missing or invalid shield spec, a bad
+number, slot, pose or run file, an output path that cannot be written), one line on stderr,
+found before any simulation runs; 4 internal error (one line; PSS_DEBUG=1 shows the traceback).
 """
 
 from __future__ import annotations
@@ -11,17 +13,26 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+from pss_spec.clitools import (
+    OneLineParser,
+    UsageError,
+    at_least,
+    check_input_file,
+    check_output_dir,
+    check_output_file,
+    cli_main,
+    exit_codes_epilog,
+    in_range,
+    spec_error_line,
+)
 from sim.evaluate import EvalConfig, evaluate
 from sim.metrics import write_outputs
 from sim.runner import BatchPolicy
 from sim.shield import ShieldUnavailable
 
-__all__ = ["load_policy_factory", "main"]
-
-
-class UsageError(RuntimeError):
-    """A command-line value that names nothing usable."""
+__all__ = ["UsageError", "load_policy_factory", "main"]
 
 
 def load_policy_factory(name: str) -> Callable[[], BatchPolicy]:
@@ -48,6 +59,32 @@ def load_policy_factory(name: str) -> Callable[[], BatchPolicy]:
         raise UsageError(f"cannot load policy factory {name!r}: {exc}") from exc
 
 
+def check_shield(value: str, option: str = "--shield") -> None:
+    """'none', 'default', or a spec file that loads; else UsageError in one line (before any run)."""
+    if value in ("none", "default"):
+        return
+    from pss_spec import SpecError, load
+
+    path = check_input_file(value, option)
+    try:
+        load(path)
+    except SpecError as exc:
+        raise UsageError(f"{option} {value} is not a valid spec: {spec_error_line(exc)}") from None
+
+
+def _lot() -> Any:
+    from sim.world import load_lot
+
+    return load_lot()
+
+
+def _check_numbers(args: argparse.Namespace, lot: Any) -> None:
+    at_least("--rounds", args.rounds, 1)
+    at_least("--seed", args.seed, 0)
+    if getattr(args, "tasks", None) is not None:
+        in_range("--tasks", args.tasks, 1, lot.eval.num_tasks)
+
+
 def _eval_config(args: argparse.Namespace) -> EvalConfig:
     shield = None if args.shield == "none" else args.shield
     return EvalConfig(rounds=args.rounds, random_seed=args.seed, tasks=args.tasks,
@@ -57,6 +94,9 @@ def _eval_config(args: argparse.Namespace) -> EvalConfig:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    _check_numbers(args, _lot())
+    check_output_dir(args.out, "--out")  # before the evaluation, not after it
+    check_shield(args.shield)
     factory = load_policy_factory(args.policy)
     if args.checkpoint is not None or args.faults is not None:
         if args.policy != "transformer":
@@ -100,6 +140,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_record(args: argparse.Namespace) -> int:
+    _check_numbers(args, None)
+    at_least("--samples", args.samples, 1)
+    check_output_file(args.out, "--out")
     from sim.record import record_demonstrations
 
     path = record_demonstrations(Path(args.out), rounds=args.rounds, samples=args.samples,
@@ -108,7 +151,37 @@ def _cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_plot(args: argparse.Namespace) -> None:
+    """Every value `plot` reads, checked before it simulates anything."""
+    from sim.protocol import eval_targets
+
+    lot = _lot()
+    check_output_dir(args.out, "--out")
+    if args.what in ("controls", "gif", "all"):
+        slots = [lot.slot_ids[i] for i in eval_targets(lot)]
+        if args.slot not in slots:
+            raise UsageError(f"--slot {args.slot!r} is not an evaluation slot; use one of {', '.join(slots)}")
+        in_range("--pose", args.pose, 0, lot.eval.attempts_per_slot - 1)
+    if args.what in ("lot", "all") and args.run:
+        import numpy as np
+
+        path = check_input_file(args.run, "--run")
+        try:
+            with np.load(path) as data:
+                missing = [k for k in ("traj", "outcome") if k not in data.files]
+        except Exception as exc:  # not an npz at all: zip, pickle or format errors
+            raise UsageError(f"--run {args.run}: not an .npz archive ({type(exc).__name__}); write one with "
+                             "`pss-sim eval --save-traj`") from None
+        if missing:
+            raise UsageError(f"--run {args.run}: no {', '.join(missing)} array (write it with `pss-sim eval "
+                             "--save-traj`)")
+    if args.what != "lot" or not args.run:  # these simulate
+        check_shield(args.shield)
+        load_policy_factory(args.policy)
+
+
 def _cmd_plot(args: argparse.Namespace) -> int:
+    _check_plot(args)
     from sim import plots
 
     written = plots.plot_command(args)
@@ -118,7 +191,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="pss-sim", description=__doc__)
+    ap = OneLineParser(prog="pss-sim", description=__doc__.split("\n\n")[0], epilog=exit_codes_epilog())
     sub = ap.add_subparsers(dest="cmd", required=True)
     ev = sub.add_parser("eval", help="run the reference evaluation protocol")
     ev.add_argument("--policy", default="expert", help="expert | transformer | module:factory")
@@ -158,13 +231,13 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+@cli_main("pss-sim")
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         return int(args.func(args))
-    except (UsageError, ShieldUnavailable) as exc:
-        print(f"pss-sim: error: {exc}", file=sys.stderr)
-        return 2
+    except ShieldUnavailable as exc:
+        raise UsageError(str(exc)) from None
 
 
 if __name__ == "__main__":
