@@ -22,7 +22,9 @@ from pathlib import Path
 from pss_spec import DEFAULT_SPEC, SpecError, ablate, load, with_parameters
 from pss_spec.clitools import (
     OneLineParser,
+    UsageError,
     at_least,
+    check_input_file,
     check_output_dir,
     check_output_file,
     cli_main,
@@ -31,7 +33,8 @@ from pss_spec.clitools import (
 )
 from pss_spec.quoting import xml_attr, xml_text
 
-from .check import ANALYSES, run_check
+from . import baseline
+from .check import ANALYSES, Finding, _spec_loc, run_check
 from .report import SCHEMA_VERSION, _artifact, _short, render
 from .traces import write_traces
 
@@ -82,6 +85,13 @@ def main(argv: list[str] | None = None) -> int:
                     "(rule:ID, guard:NAME, output:NAME, property:ID) before checking; repeatable")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="set_params",
                     help="set a parameter before checking, with its unit (v_limit='5 km/h'); repeatable")
+    ap.add_argument("--baseline", type=Path, metavar="FILE",
+                    help="compare with this baseline: a new or changed defect (shorter counterexample, other "
+                    "rules fired, new overlap or dead branch) exits 1, a vanished one is reported fixed "
+                    "(default: SPEC's sibling <stem>.baseline.json when it exists and no --ablate/--set is given)")
+    ap.add_argument("--write-baseline", type=Path, metavar="FILE",
+                    help="write this run's findings and counterexample fingerprints as the baseline FILE")
+    ap.add_argument("--no-baseline", action="store_true", help="ignore the sibling baseline file")
     args = ap.parse_args(argv)
     try:
         values = parse_assignments(args.set_params)
@@ -96,6 +106,19 @@ def main(argv: list[str] | None = None) -> int:
         check_output_dir(args.save_traces, "--save-traces")
     if args.diagram:
         check_output_file(args.diagram, "--diagram", DIAGRAM_SUFFIXES)
+    if args.write_baseline:
+        check_output_file(args.write_baseline, "--write-baseline")
+    base_path = args.baseline
+    if base_path is None and not (args.no_baseline or args.ablate or args.set_params or args.write_baseline):
+        sibling = baseline.default_path(Path(args.spec))
+        base_path = sibling if sibling.is_file() else None
+    base = None
+    if base_path is not None:
+        check_input_file(str(base_path), "--baseline")
+        try:
+            base = baseline.read(base_path)
+        except baseline.BaselineError as exc:
+            raise UsageError(str(exc)) from None
     try:
         # a Path, so that a missing file or a folder is reported as such, never read as YAML text
         spec = with_parameters(ablate(load(Path(args.spec)), args.ablate, origin="--ablate"), values, origin="--set")
@@ -108,6 +131,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pss-check: error: {exc}", file=sys.stderr)
         return 2
     result = run_check(spec, tuple(args.only) if args.only else ANALYSES, args.max_states, args.timeout_ms)
+    if args.write_baseline:
+        baseline.write(result, args.write_baseline)
+    elif base is not None:
+        result.findings.extend(baseline.findings(baseline.compare(result, base, str(base_path)), _spec_loc(spec)))
+    else:
+        for e in baseline.expected_but_unpinned(result):
+            result.findings.append(Finding("warning", "unpinned", f"{e.message}: accepted by expect:, but no "
+                                           "baseline pins its counterexample (a shorter one would pass "
+                                           "unnoticed); write one with --write-baseline", _spec_loc(spec),
+                                           data={"key": e.key}))
     _emit(render(result, args.format, args.timings), args.output)
     if args.save_traces:
         write_traces(spec, result.verdicts, args.save_traces)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from pss_spec.expr import BOOL, BinOp, Compare, Const, Name, walk
+from pss_spec.limits import MAX_TICK_COUNT
 from pss_spec.model import Assign, If, Spec, Stmt
 
 from .abstract import Abstraction
@@ -107,7 +108,9 @@ class Graph:
 def saturation_caps(spec: Spec, extra: list[Any]) -> dict[str, int]:
     """Initial saturation bounds for the counters compared and assigned only with constants:
     the largest constant compared with any such counter + 2 + the counter's number of
-    assignments (see the module doc; :func:`explore` doubles a bound that is too small)."""
+    assignments (see the module doc; :func:`explore` doubles a bound that is too small). The
+    constant is capped at :data:`pss_spec.limits.MAX_TICK_COUNT` (a product such as
+    ``c * 1000000000 > T`` does not allocate a billion values)."""
     params = {p.name: p.value for p in spec.parameters}
     ev = VecEval(spec)
     caps: dict[str, int] = {}
@@ -165,8 +168,8 @@ def saturation_caps(spec: Spec, extra: list[Any]) -> dict[str, int]:
                         if isinstance(x, Const) and not isinstance(x.value, (bool, str)):
                             consts.append(float(x.value))
                     del m
-        if ok:
-            own = int(max(abs(c) for c in consts))
+        if ok:  # at most the spec language's counter bound: a larger constant is left to ω (omega_unsound)
+            own = min(int(max(abs(c) for c in consts)), MAX_TICK_COUNT)
             caps[v.name] = own + 2 + n_assign if v.name in mono else n_assign
             if v.name not in mono:
                 gmax = max(gmax, own)

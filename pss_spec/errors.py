@@ -8,9 +8,12 @@ line and a caret under the column.
 
 from __future__ import annotations
 
+import bisect
 import difflib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+
+from .limits import MAX_SUGGEST_CANDIDATES
 
 __all__ = [
     "Diagnostic",
@@ -86,6 +89,18 @@ class SpecLimitError(SpecError):
 
 
 def suggest(name: str, candidates: Iterable[str]) -> str:
-    """A 'did you mean ...?' hint for a misspelled name, or '' when nothing is close."""
-    close = difflib.get_close_matches(name, sorted(set(candidates)), n=1, cutoff=0.6)
+    """A 'did you mean ...?' hint for a misspelled name, or '' when nothing is close.
+
+    Bounded: of many candidates, only names of similar length sharing the first character,
+    at most MAX_SUGGEST_CANDIDATES of them next to ``name`` in sorted order, are compared (a
+    hint stays cheap in a spec with 20 000 names).
+    """
+    pool = set(candidates)
+    if len(pool) > MAX_SUGGEST_CANDIDATES:
+        pool = {c for c in pool if c[:1] == name[:1] and abs(len(c) - len(name)) <= 2}
+    ordered = sorted(pool)
+    if len(ordered) > MAX_SUGGEST_CANDIDATES:  # the names next to it in sorted order
+        i = max(0, bisect.bisect_left(ordered, name) - MAX_SUGGEST_CANDIDATES // 2)
+        ordered = ordered[i : i + MAX_SUGGEST_CANDIDATES]
+    close = difflib.get_close_matches(name, ordered, n=1, cutoff=0.6)
     return f"did you mean '{close[0]}'?" if close else ""

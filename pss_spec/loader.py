@@ -8,13 +8,28 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import re
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 from .errors import Diagnostic, SpecError, SpecLimitError, SpecSyntaxError, SpecTypeError, suggest
-from .expr import BOOL, MODE, Const, Expr, Type
+from .expr import BOOL, MODE, BinOp, Call, Cond, Const, Convert, Expr, Name, Neg, Type
+from .interp import safe_div
+from .limits import (
+    MAX_CASE_NESTING,
+    MAX_DIAGNOSTICS,
+    MAX_EXPR_NODES,
+    MAX_EXPR_TREE_DEPTH,
+    MAX_FILE_BYTES,
+    MAX_INT,
+    MAX_TICK_COUNT,
+    MAX_TICK_NODES,
+    MAX_TICK_S,
+    MAX_WITHIN_TICKS,
+    MIN_TICK_S,
+)
 from .model import (
     Apply,
     Assign,
@@ -33,9 +48,9 @@ from .model import (
     Stmt,
     Variable,
 )
-from .parser import Source, parse_expr
-from .resolve import Scope, Symbol, convert, resolve_expr
-from .units import DIMENSIONLESS, TICK, Unit, UnitParseError, parse_unit
+from .parser import Source, check_number_text, parse_expr
+from .resolve import FoldLimitError, Scope, Symbol, convert, resolve_expr
+from .units import DIMENSIONLESS, TICK, Unit, UnitLimitError, UnitParseError, parse_unit
 from .yamltree import YNode, parse_yaml
 
 __all__ = ["FORMAT_VERSION", "load"]
@@ -82,6 +97,7 @@ RESERVED = {
     "sqrt",
     "sin",
     "cos",
+    "failsafe",  # the fail-safe mode of every generated runtime: no state, signal or rule may take it
 }
 #: Every mapping of the format, with its keys (True = required). The JSON Schema
 #: (pss_spec/schema.json) is checked against this table by a test.
@@ -120,6 +136,19 @@ KEYS: dict[str, dict[str, bool]] = {
 }
 PROPERTY_KINDS = ("invariant", "response", "reachable")
 EXPECTS = ("", "proved", "refuted", "reachable", "unreachable")
+_DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
+_WHOLE = re.compile(r"[0-9]+")
+_CASE_SPLITS = ("min", "max", "abs")  # builtins that split on the sign of a difference (with if)
+
+
+class _TooManyErrors(Exception):
+    """Raised by _Builder.check_count to stop after MAX_DIAGNOSTICS errors."""
+
+
+def _shown(v: object) -> str:
+    """A value for a message, cut short (a spec may hold megabytes in one scalar)."""
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 class _Builder:
@@ -129,11 +158,35 @@ class _Builder:
         self.diags: list[Diagnostic] = []
         self.names: dict[str, tuple[str, int]] = {}  # global namespace: name -> (section, line)
         self.broken_guards: set[str] = set()
+        self._lines: list[str] | None = None
+        #: guard / derived name -> (nodes, depth, case nesting) of its expression, names it uses inlined
+        self.inlined: dict[str, tuple[int, int, int]] = {}
+        self.tick_nodes = 0  # inlined nodes of every expression a tick evaluates, so far
+        self.last_size = (0, 0, 0)  # inline_size of the last expression expr() accepted
+        self.param_values: dict[str, float | int | bool] = {}
+        self.ranges: dict[str, tuple[float, float]] = {}  # numeric input -> declared range
+
+    @property
+    def lines(self) -> list[str]:
+        """The spec's lines, split once (splitting per expression made loading quadratic)."""
+        if self._lines is None:
+            self._lines = self.text.splitlines()
+        return self._lines
 
     # ---- diagnostics -------------------------------------------------------------------
     def err(self, node: YNode | None, code: str, msg: str, hint: str = "", at: tuple[int, int] | None = None) -> None:
         line, col = at if at else ((node.line, node.col) if node else (1, 1))
         self.diags.append(Diagnostic(self.file, line, col, code, msg, hint=hint))
+        self.check_count()
+
+    def check_count(self) -> None:
+        """Stop after MAX_DIAGNOSTICS errors (each may have cost a 'did you mean' search)."""
+        if len(self.diags) >= MAX_DIAGNOSTICS:
+            last = max(self.diags)
+            self.diags.append(
+                Diagnostic(self.file, last.line, last.col, "limit", f"more than {MAX_DIAGNOSTICS} errors; stopped here")
+            )
+            raise _TooManyErrors
 
     def loc(self, node: YNode) -> Loc:
         return Loc(self.file, node.line, node.col)
@@ -186,6 +239,9 @@ class _Builder:
         if isinstance(v, float) and not math.isfinite(v):
             self.err(node, "type", f"{what} must be finite")
             return None
+        if isinstance(v, int) and abs(v) > MAX_INT:
+            self.err(node, "limit", f"{what} is beyond 2^53 (limit)", "write large reals in exponent form, e.g. 1e20")
+            return None
         return v
 
     def declare(self, name: str, section: str, node: YNode) -> bool:
@@ -209,20 +265,22 @@ class _Builder:
         try:
             return parse_unit(text)
         except UnitParseError as exc:
-            self.err(node, "unit", f"{what}: {exc}")
+            self.err(node, "limit" if isinstance(exc, UnitLimitError) else "unit", f"{what}: {exc}")
             return DIMENSIONLESS
 
     def positions(self, node: YNode, value: str) -> tuple[tuple[int, int], ...] | None:
         """Exact source positions of a multi-line scalar's characters (folding undone)."""
         if node.style not in ("|", ">") and "\n" not in value and not self.lines_after(node):
             return None
-        lines = self.text.splitlines()
+        lines = self.lines
         li, ci = (
             (node.line, 0) if node.style in ("|", ">") else (node.line - 1, node.col - 1 + (1 if node.quoted else 0))
         )
+        # the scan never runs past the scalar's last line: linear in the scalar, not the file
+        stop = min(len(lines), node.end[0]) if node.end else len(lines)
         out: list[tuple[int, int]] = []
         for ch in value:
-            while li < len(lines):
+            while li < stop:
                 src = lines[li]
                 if ci >= len(src):
                     li, ci = li + 1, 0
@@ -243,13 +301,21 @@ class _Builder:
         """Whether a plain/quoted scalar continues past its first line in the source."""
         if node.style in ("|", ">"):
             return True
-        lines = self.text.splitlines()
+        lines = self.lines
         if not 1 <= node.line <= len(lines):
             return False
         rest = lines[node.line - 1][node.col - 1 :]
         return isinstance(node.value, str) and bool(node.value) and node.value not in rest
 
-    def expr(self, node: YNode | None, scope: Scope) -> Expr | None:
+    def expr(self, node: YNode | None, scope: Scope, per_tick: bool = True) -> Expr | None:
+        """Parse and resolve one expression; None (and a diagnostic) when it is invalid.
+
+        Bounded after inlining: with every named guard and derived signal it uses replaced by
+        its expression, it has at most MAX_EXPR_NODES nodes, depth MAX_EXPR_TREE_DEPTH and
+        MAX_CASE_NESTING nested min/max/abs/if (counted with a memo per name, never expanded).
+        ``per_tick``: a tick evaluates it (derived, rules, outputs, fail-safe), so it counts
+        against MAX_TICK_NODES.
+        """
         if node is None:
             return None
         v = node.value
@@ -267,8 +333,105 @@ class _Builder:
             parsed = parse_expr(text, src)
         except SpecError as exc:
             self.diags.extend(exc.diagnostics)
+            self.check_count()
             return None
-        return resolve_expr(parsed, scope, self.diags)
+        e = resolve_expr(parsed, scope, self.diags)
+        self.check_count()
+        if e is None:
+            return None
+        nodes, depth, cases = self.last_size = self.inline_size(e)
+        if nodes > MAX_EXPR_NODES:
+            self.err(
+                node,
+                "limit",
+                f"{scope.what} has {nodes} nodes with the guards and derived signals it uses inlined "
+                f"(limit {MAX_EXPR_NODES})",
+                "a guard used twice in another counts twice; use it once, or restate the condition",
+            )
+            return None
+        if depth > MAX_EXPR_TREE_DEPTH:
+            self.err(
+                node,
+                "limit",
+                f"{scope.what} is nested {depth} deep with the guards and derived signals it uses inlined "
+                f"(limit {MAX_EXPR_TREE_DEPTH})",
+            )
+            return None
+        if cases > MAX_CASE_NESTING:
+            self.err(
+                node,
+                "limit",
+                f"{scope.what} nests min/max/abs/if {cases} deep with the guards and derived signals it uses "
+                f"inlined (limit {MAX_CASE_NESTING})",
+                "each level doubles the input classes pss-check explores",
+            )
+            return None
+        if per_tick:
+            self.tick_nodes += nodes
+            if self.tick_nodes > MAX_TICK_NODES:
+                self.err(
+                    node,
+                    "limit",
+                    f"a tick would evaluate more than {MAX_TICK_NODES} expression nodes (guards and derived "
+                    f"signals inlined); {scope.what} passes the limit",
+                )
+                return None
+        return e
+
+    def inline_size(self, e: Expr) -> tuple[int, int, int]:
+        """Nodes, depth and case nesting (min/max/abs/if) of ``e`` with every named guard and
+        derived signal inlined, from the memo ``self.inlined`` (names are defined before use,
+        so it is complete); nothing is expanded. Iterative."""
+        nodes = depth = cases = 0
+        stack: list[tuple[Expr, int, int]] = [(e, 1, 0)]
+        while stack:
+            n, d, c = stack.pop()
+            if isinstance(n, Name) and n.kind in ("guard", "derived") and n.name in self.inlined:
+                sub_nodes, sub_depth, sub_cases = self.inlined[n.name]
+                nodes += sub_nodes
+                depth = max(depth, d - 1 + sub_depth)
+                cases = max(cases, c + sub_cases)
+                continue
+            if isinstance(n, Cond) or (isinstance(n, Call) and n.func in _CASE_SPLITS):
+                c += 1
+            nodes += 1
+            depth = max(depth, d)
+            cases = max(cases, c)
+            stack.extend((k, d + 1, c) for k in n.children())
+        return nodes, depth, cases
+
+    def const_value(self, e: Expr) -> float | int | None:
+        """The value a tick computes for a numeric expression of literals and parameters, as
+        the interpreter computes it (IEEE doubles, Python ints); None when it is not constant."""
+        try:
+            return self._const(e)
+        except (OverflowError, ZeroDivisionError, ValueError, TypeError):
+            return None
+
+    def _const(self, e: Expr) -> Any:
+        if isinstance(e, Const):
+            return e.value if isinstance(e.value, (int, float)) and not isinstance(e.value, bool) else None
+        if isinstance(e, Name):
+            v = self.param_values.get(e.name) if e.kind == "param" else None
+            return None if isinstance(v, bool) else v
+        if isinstance(e, Neg):
+            v = self._const(e.operand)
+            return None if v is None else -v
+        if isinstance(e, Convert):
+            v = self._const(e.operand)
+            f = e.factor
+            return None if v is None else (v * f.numerator if f.denominator == 1 else v * float(f))
+        if isinstance(e, BinOp):
+            a, b = self._const(e.lhs), self._const(e.rhs)
+            if a is None or b is None:
+                return None
+            return a + b if e.op == "+" else a - b if e.op == "-" else a * b if e.op == "*" else safe_div(a, b)
+        if isinstance(e, Call) and e.func in ("abs", "min", "max"):
+            args = [self._const(a) for a in e.args]
+            if any(a is None for a in args):
+                return None
+            return abs(args[0]) if e.func == "abs" else min(args) if e.func == "min" else max(args)
+        return None
 
     # ---- sections ----------------------------------------------------------------------
     def build(self) -> Spec | None:
@@ -280,8 +443,14 @@ class _Builder:
                 self.text,
             )
         fmt = top.get("pss")
-        if fmt is not None and fmt.value != FORMAT_VERSION:
-            self.err(fmt, "format", f"unsupported spec format {fmt.value!r}; this loader reads format {FORMAT_VERSION}")
+        if fmt is not None and not self.is_format(fmt):
+            shown = _shown(fmt.value) if fmt.end else "a " + type(fmt.value).__name__
+            self.err(
+                fmt,
+                "format",
+                f"unsupported spec format {shown}; this loader reads format {FORMAT_VERSION}",
+                f"write 'pss: {FORMAT_VERSION}' (the plain number)",
+            )
         tick = self.tick(top.get("tick"))
         params = self.parameters(top.get("parameters"))
         inputs = self.inputs(top.get("inputs"))
@@ -332,21 +501,49 @@ class _Builder:
             properties=props,
         )
 
+    def is_format(self, fmt: YNode) -> bool:
+        """``pss:`` is exactly the plain integer FORMAT_VERSION: not true, 1.0, "1" or 0x1."""
+        want = str(FORMAT_VERSION)
+        return (
+            type(fmt.value) is int
+            and fmt.value == FORMAT_VERSION
+            and not fmt.style
+            and fmt.end == (fmt.line, fmt.col + len(want))
+            and self.lines[fmt.line - 1][fmt.col - 1 : fmt.col - 1 + len(want)] == want
+        )
+
     def tick(self, node: YNode | None) -> Fraction:
         if node is None:
             return Fraction(1, 10)
         text = self.string(node, "tick")
         parts = text.split(None, 1)
+        shown = _shown(text)
+        # the number is checked as text before the exact Fraction is made (1e99999999 s)
+        problem = check_number_text(parts[0]) if parts else ""
+        if problem:
+            self.err(node, "limit", f"tick: {problem}")
+            return Fraction(1, 10)
         try:
+            if not _DECIMAL.fullmatch(parts[0]):
+                raise ValueError
             value = Fraction(parts[0])
             unit = parse_unit(parts[1] if len(parts) > 1 else "")
+        except UnitLimitError as exc:
+            self.err(node, "limit", f"tick: {exc}")
+            return Fraction(1, 10)
         except (ValueError, ZeroDivisionError, UnitParseError, IndexError):
-            self.err(node, "tick", f"tick must be a duration such as '0.1 s', not {text!r}")
+            self.err(node, "tick", f"tick must be a duration such as '0.1 s', not {shown}")
             return Fraction(1, 10)
         if unit.dims != (0, 1, 0, 0) or value <= 0:
-            self.err(node, "tick", f"tick must be a positive duration in seconds, not {text!r}")
+            self.err(node, "tick", f"tick must be a positive duration in seconds, not {shown}")
             return Fraction(1, 10)
-        return value * unit.scale
+        seconds = value * unit.scale
+        if not MIN_TICK_S <= seconds <= MAX_TICK_S:
+            self.err(
+                node, "limit", f"tick {shown} is outside {float(MIN_TICK_S):g} s .. {float(MAX_TICK_S):g} s (limit)"
+            )
+            return Fraction(1, 10)
+        return seconds
 
     def parameters(self, node: YNode | None) -> tuple[Parameter, ...]:
         out = []
@@ -375,6 +572,12 @@ class _Builder:
                     if unit.dims[3] != 0 and value < 0:
                         self.err(vnode, "range", f"'{name}' is a duration in ticks and cannot be negative")
                         continue
+                    if unit.dims[3] != 0 and value > MAX_TICK_COUNT:
+                        self.err(vnode, "limit", f"'{name}' = {value:g} ticks is more than {MAX_TICK_COUNT} (limit)")
+                        continue
+                    if abs(value) > MAX_INT:
+                        self.err(vnode, "limit", f"'{name}' = {value:g} is a whole number beyond 2^53 (limit)")
+                        continue
                     value = int(value)
                     ty = Type("int", unit)
                 else:
@@ -383,6 +586,7 @@ class _Builder:
             rng = self.range(m.get("range"), name)
             if rng is not None and not isinstance(value, bool) and not (rng[0] <= value <= rng[1]):
                 self.err(vnode, "range", f"'{name}' = {value} lies outside its admissible range [{rng[0]}, {rng[1]}]")
+            self.param_values[name] = value
             out.append(
                 Parameter(
                     name,
@@ -432,6 +636,10 @@ class _Builder:
             rng = self.range(m.get("range"), name)
             if base != "bool" and rng is None:
                 self.err(n, "range", f"numeric input '{name}' needs a physical range [low, high]")
+            if base == "int" and rng is not None and max(abs(rng[0]), abs(rng[1])) > MAX_INT:
+                self.err(m.get("range"), "limit", f"the range of int input '{name}' reaches beyond 2^53 (limit)")
+            if base != "bool" and rng is not None:
+                self.ranges[name] = rng
             out.append(
                 Input(
                     name,
@@ -454,13 +662,19 @@ class _Builder:
             e = self.expr(m.get("expr"), Scope(self.file, local, what=f"derived signal '{name}'"))
             if e is None or e.ty is None:
                 continue
+            size = self.last_size
             if "unit" in m:
                 unit = self.unit(m.get("unit"), f"unit of '{name}'")
                 if not e.ty.numeric or not e.ty.unit.same_dimension(unit):
                     self.err(m.get("expr"), "unit", f"'{name}' is declared in {unit} but its expression is {e.ty}")
                     continue
-                e = convert(e, e.ty.unit, unit)
+                try:
+                    e = convert(e, e.ty.unit, unit)
+                except FoldLimitError as exc:
+                    self.err(m.get("expr"), "limit", f"derived signal '{name}': {exc}")
+                    continue
             assert e.ty is not None
+            self.inlined[name] = (size[0] + 1, size[1] + 1, size[2])  # + a unit conversion, if any
             out.append(
                 Derived(
                     name,
@@ -488,6 +702,9 @@ class _Builder:
                 init: Any = 0 if init_node is None else self.number(init_node, "init")
                 if init is None or not float(init).is_integer() or init < 0:
                     self.err(init_node, "type", f"counter '{name}' starts at a whole number of ticks >= 0")
+                    continue
+                if init > MAX_TICK_COUNT:
+                    self.err(init_node, "limit", f"counter '{name}' starts above {MAX_TICK_COUNT} ticks (limit)")
                     continue
                 init = int(init)
             elif kind == "flag":
@@ -557,8 +774,11 @@ class _Builder:
             m = self.keys(n, allowed, f"guard '{name}'")
             if m is None or not self.declare(name, "guards", n):
                 continue
-            e = self.expr(m.get("expr"), Scope(self.file, local, what=f"guard '{name}'"))
+            # a guard is evaluated where a rule uses it: it counts per tick there, inlined
+            e = self.expr(m.get("expr"), Scope(self.file, local, what=f"guard '{name}'"), per_tick=False)
             local[name] = Symbol("guard", BOOL)  # later guards may use earlier ones
+            if e is not None:
+                self.inlined[name] = self.last_size
             if e is None:
                 self.broken_guards.add(name)  # still a known name: no cascade of errors
                 continue
@@ -592,8 +812,34 @@ class _Builder:
                 continue
             e = self.coerce(e, syms[target].type, vn, target)
             if e is not None:
+                self.constant_in_range(target, kind, syms[target].type, e, vn, what)  # kept: no cascade
                 out.append(Assign(target, kind, e, self.loc(vn)))
         return tuple(out)
+
+    def constant_in_range(self, target: str, kind: str, ty: Type, e: Expr, node: YNode, what: str) -> bool:
+        """A constant value (literals and parameters only) assigned to a command channel lies in
+        the channel's declared range; one assigned to a counter in 0..MAX_TICK_COUNT ticks."""
+        if not ty.numeric:
+            return True
+        v = self.const_value(e)
+        if v is None:
+            return True
+        if kind == "channel" and target in self.ranges:
+            lo, hi = self.ranges[target]
+            if not lo <= v <= hi:  # NaN included
+                line = self.names.get(target, ("", 0))[1]
+                self.err(
+                    node,
+                    "range",
+                    f"{what}: '{target}' = {v:g} lies outside the declared range [{lo:g}, {hi:g}] of the channel",
+                    f"the range is declared with input '{target}' (line {line})" if line else "",
+                )
+                return False
+        elif kind == "var" and ty.unit.dims[3] != 0 and not 0 <= v <= MAX_TICK_COUNT:
+            code, why = ("range", "cannot be negative") if v < 0 else ("limit", f"is limited to {MAX_TICK_COUNT}")
+            self.err(node, code, f"{what}: counter '{target}' = {v:g} ticks: a counter {why}")
+            return False
+        return True
 
     def coerce(self, e: Expr, want: Type, node: YNode, target: str) -> Expr | None:
         got = e.ty
@@ -624,7 +870,11 @@ class _Builder:
             return Const(0 if want.base == "int" else 0.0, "0", line=e.line, col=e.col, ty=want)
         if want.base == "real" and isinstance(e, Const) and isinstance(e.value, int):
             e = Const(float(e.value), e.text, line=e.line, col=e.col, ty=Type("real", got.unit))
-        return convert(e, got.unit, want.unit) if got.unit != want.unit else e
+        try:
+            return convert(e, got.unit, want.unit) if got.unit != want.unit else e
+        except FoldLimitError as exc:
+            self.err(node, "limit", f"'{target}': {exc}")
+            return None
 
     def outputs(
         self, node: YNode | None, syms: dict[str, Symbol], commands: tuple[str, ...], states: list[str]
@@ -814,25 +1064,35 @@ class _Builder:
                     suggest(expect, EXPECTS),
                 )
             scope = Scope(self.file, syms, pre=pre, raw=raw, what=f"property {pid}")
-            e = self.expr(m.get("expr"), scope)
+            e = self.expr(m.get("expr"), scope, per_tick=False)
             if e is not None and e.ty != BOOL:
                 self.err(m.get("expr"), "type", f"property {pid} must be a condition (bool), but it is {e.ty}")
                 e = None
             trig = None
             within = 0
             if kind == "response":
-                trig = self.expr(m.get("trigger"), scope)
+                trig = self.expr(m.get("trigger"), scope, per_tick=False)
                 if m.get("trigger") is None:
                     self.err(pn, "missing-key", f"response property {pid} needs 'trigger'")
                 w = m.get("within")
                 within_text = self.string(w, "within", "")
                 try:
                     u = within_text.split(None, 1)
+                    if not _WHOLE.fullmatch(u[0]) or len(u[0]) > len(str(MAX_WITHIN_TICKS)) + 1:
+                        raise ValueError  # digits bounded before int()
                     within = int(u[0])
                     if within < 0 or parse_unit(u[1] if len(u) > 1 else "ticks") != TICK:
                         raise ValueError
                 except (ValueError, IndexError, UnitParseError):
-                    self.err(w or pn, "property", f"response property {pid} needs 'within: N ticks' (N >= 0)")
+                    if u and _WHOLE.fullmatch(u[0]):
+                        self.err(w, "limit", f"response property {pid}: within more than {MAX_WITHIN_TICKS} (limit)")
+                    else:
+                        self.err(w or pn, "property", f"response property {pid} needs 'within: N ticks' (N >= 0)")
+                    within = 0
+                else:
+                    if within > MAX_WITHIN_TICKS:
+                        self.err(w, "limit", f"response property {pid}: within {within} ticks is more than "
+                                 f"{MAX_WITHIN_TICKS} ticks (limit)")
             elif "trigger" in m or "within" in m:
                 self.err(pn, "property", f"'trigger'/'within' only apply to response properties ({pid} is {kind})")
             if e is None or (kind == "response" and trig is None):
@@ -857,9 +1117,14 @@ def load(source: str | os.PathLike[str], *, name: str | None = None) -> Spec:
     ):
         path = Path(source)
         try:
-            data = path.read_bytes()
+            with path.open("rb") as fh:  # bounded read: a huge (or endless) file is not read whole
+                data = fh.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise SpecError([Diagnostic(str(path), 1, 1, "io", f"cannot read spec: {exc.strerror or exc}")]) from None
+        if len(data) > MAX_FILE_BYTES:
+            raise SpecLimitError(
+                [Diagnostic(name or str(path), 1, 1, "limit", f"spec larger than {MAX_FILE_BYTES} bytes")]
+            )
         try:
             text = data.decode("utf-8")
         except UnicodeDecodeError as exc:
@@ -875,6 +1140,8 @@ def load(source: str | os.PathLike[str], *, name: str | None = None) -> Spec:
         spec = b.build()
     except SpecError:
         raise
+    except _TooManyErrors:
+        spec = None
     except RecursionError:  # pragma: no cover - the depth limits make this unreachable
         raise SpecError([Diagnostic(file, 1, 1, "limit", "spec too deeply nested")], text) from None
     if spec is None:

@@ -16,34 +16,45 @@ Grammar (lowest precedence first)::
 
 A number may be followed by a unit (``7.5 km/h``, ``0.075 m``, ``21 ticks``). Attribute
 access, indexing, strings, lambdas and anything else Python would accept are syntax errors.
+Numbers, units, length and depth are bounded (:mod:`pss_spec.limits`); a bound is checked on
+the text before anything is converted, so no literal computes a huge integer or Fraction.
 """
 
 from __future__ import annotations
 
+import bisect
+import math
 import re
 from dataclasses import dataclass
 from typing import TypedDict
 
 from .errors import Diagnostic, SpecLimitError, SpecSyntaxError
 from .expr import BinOp, Call, Compare, Cond, Const, Expr, Logic, Name, Neg, Not
-from .units import UNIT_ATOMS, UnitParseError, parse_unit
+from .limits import (
+    MAX_DECIMAL_EXPONENT,
+    MAX_EXPR_CHARS,
+    MAX_EXPR_DEPTH,
+    MAX_EXPR_TREE_DEPTH,
+    MAX_INT,
+    MAX_NUMBER_CHARS,
+    MAX_TICK_COUNT,
+)
+from .units import UNIT_ATOMS, UnitLimitError, UnitParseError, parse_unit
 
-__all__ = ["MAX_EXPR_CHARS", "MAX_EXPR_DEPTH", "Source", "parse_expr"]
-
-MAX_EXPR_CHARS = 4000
-MAX_EXPR_DEPTH = 60
+__all__ = ["MAX_EXPR_CHARS", "MAX_EXPR_DEPTH", "Source", "check_number_text", "parse_expr", "tree_depth"]
 
 KEYWORDS = {"and", "or", "not", "implies", "if", "then", "else", "true", "false"}
 
 _TOKEN_RE = re.compile(
     r"""
     (?P<ws>\s+)
-  | (?P<num>(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?)
+  | (?P<num>(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)(?:[eE][-+]?[0-9]+)?)
   | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
   | (?P<op><=|>=|==|!=|[-+*/<>(),])
     """,
     re.VERBOSE,
 )
+_NUMBER_RE = re.compile(r"[-+]?(?P<mant>[0-9]*\.?[0-9]*)(?:[eE](?P<exp>[-+]?[0-9]+))?")
 _UNIT_RE = re.compile(r"[ \t]*([A-Za-z]+(?:\^-?\d+)?(?:/[A-Za-z]+(?:\^-?\d+)?)*)")
 
 
@@ -75,6 +86,8 @@ class _Parser:
     def __init__(self, text: str, src: Source) -> None:
         self.text = text
         self.src = src
+        # offsets of the line starts: where() is a bisection, not a count over the text
+        self.line_starts = [0] + [m.end() for m in re.finditer("\n", text)] if "\n" in text else [0]
         self.toks = self._tokenize()
         self.i = 0
         self.depth = 0
@@ -83,15 +96,15 @@ class _Parser:
     def where(self, pos: int) -> tuple[int, int]:
         if self.src.positions:
             return self.src.positions[min(pos, len(self.src.positions) - 1)]
-        before = self.text[:pos]
-        nl = before.count("\n")
+        nl = bisect.bisect_right(self.line_starts, pos) - 1
         if nl == 0:
             return self.src.line, self.src.col + pos
-        return self.src.line + nl, pos - before.rfind("\n")
+        return self.src.line + nl, pos - self.line_starts[nl] + 1
 
-    def error(self, pos: int, msg: str, hint: str = "", code: str = "syntax") -> SpecSyntaxError:
+    def error(self, pos: int, msg: str, hint: str = "", code: str = "syntax") -> SpecSyntaxError | SpecLimitError:
         line, col = self.where(pos)
-        return SpecSyntaxError([Diagnostic(self.src.file, line, col, code, msg, hint=hint)])
+        cls = SpecLimitError if code == "limit" else SpecSyntaxError
+        return cls([Diagnostic(self.src.file, line, col, code, msg, hint=hint)])
 
     # -- lexing ----------------------------------------------------------------------------
     def _tokenize(self) -> list[_Tok]:
@@ -303,13 +316,65 @@ class _Parser:
         raise self.error(t.pos, f"expected a number, name or '(', found {found}")
 
     def number(self, t: _Tok) -> Expr:
+        problem = check_number_text(t.text)
+        if problem:
+            raise self.error(t.pos, problem, code="limit", hint=_number_hint(t.text))
         value: float | int = int(t.text) if t.text.isdigit() else float(t.text)
+        if isinstance(value, int) and abs(value) > MAX_INT:
+            raise self.error(t.pos, f"integer {_short(t.text)} beyond 2^53 (limit)", _number_hint(t.text), "limit")
         if t.unit:
             try:
-                parse_unit(t.unit)
+                unit = parse_unit(t.unit)
             except UnitParseError as exc:
-                raise self.error(t.pos, str(exc), code="unit") from None
+                raise self.error(t.pos, str(exc), code="limit" if isinstance(exc, UnitLimitError) else "unit") from None
+            if unit.dims[3] != 0 and abs(value) > MAX_TICK_COUNT:
+                raise self.error(t.pos, f"{t.text} {t.unit} is more than {MAX_TICK_COUNT} ticks (limit)", code="limit")
         return Const(value, t.text, t.unit, **self.pos_of(t))
+
+
+def check_number_text(text: str) -> str:
+    """'' when the decimal literal ``text`` is within the limits, else the problem.
+
+    Bounded before any conversion: at most MAX_NUMBER_CHARS characters, a written exponent of
+    at most MAX_DECIMAL_EXPONENT (so an exact ``Fraction(text)`` stays small), finite as a
+    float64, and not a nonzero number that rounds to 0.0.
+    """
+    if len(text) > MAX_NUMBER_CHARS:
+        return f"number {_short(text)} longer than {MAX_NUMBER_CHARS} characters (limit)"
+    m = _NUMBER_RE.fullmatch(text.strip())
+    if m is None:
+        return ""  # not a decimal literal: the caller's own parsing reports it
+    if m.group("exp") is not None and abs(int(m.group("exp"))) > MAX_DECIMAL_EXPONENT:
+        return f"number {_short(text)} has an exponent beyond {MAX_DECIMAL_EXPONENT} (limit)"
+    try:
+        v = float(text)
+    except ValueError:
+        return ""
+    if not math.isfinite(v):
+        return f"number {_short(text)} is beyond the float64 range (limit)"
+    if v == 0 and any(c in "123456789" for c in m.group("mant")):
+        return f"number {_short(text)} is too small: it rounds to 0 (limit)"
+    return ""
+
+
+def _number_hint(text: str) -> str:
+    return "write large reals in exponent form, e.g. 1e20" if text.isdigit() else ""
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= 24 else text[:21] + "..."
+
+
+def tree_depth(e: Expr) -> tuple[int, Expr]:
+    """The depth of a tree (a leaf is 1) and its deepest node, computed without recursion."""
+    best, deepest = 0, e
+    stack: list[tuple[Expr, int]] = [(e, 1)]
+    while stack:
+        n, d = stack.pop()
+        if d > best:
+            best, deepest = d, n
+        stack.extend((c, d + 1) for c in n.children())
+    return best, deepest
 
 
 def parse_expr(text: str, src: Source) -> Expr:
@@ -318,4 +383,20 @@ def parse_expr(text: str, src: Source) -> Expr:
         raise SpecLimitError(
             [Diagnostic(src.file, src.line, src.col, "limit", f"expression longer than {MAX_EXPR_CHARS} characters")]
         )
-    return _Parser(text, src).parse()
+    p = _Parser(text, src)
+    e = p.parse()
+    # every node has a token of its own, so a short expression cannot be deep (fast path)
+    depth, deepest = tree_depth(e) if len(p.toks) > MAX_EXPR_TREE_DEPTH else (0, e)
+    if depth > MAX_EXPR_TREE_DEPTH:
+        raise SpecLimitError(
+            [
+                Diagnostic(
+                    src.file,
+                    deepest.line,
+                    deepest.col,
+                    "limit",
+                    f"expression nested deeper than {MAX_EXPR_TREE_DEPTH} levels (its tree is {depth} deep)",
+                )
+            ]
+        )
+    return e

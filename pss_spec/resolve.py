@@ -34,9 +34,15 @@ from .expr import (
     Not,
     Type,
 )
-from .units import DIMENSIONLESS, Unit, UnitParseError, parse_unit
+from .limits import MAX_INT, MAX_REAL
+from .units import DIMENSIONLESS, Unit, UnitLimitError, UnitParseError, check_unit, parse_unit
 
-__all__ = ["Scope", "Symbol", "resolve_expr"]
+__all__ = ["FoldLimitError", "Scope", "Symbol", "convert", "resolve_expr"]
+
+
+class FoldLimitError(ValueError):
+    """A literal whose exact conversion into another unit leaves the float64 range (or, for
+    an integer, the range +-MAX_INT)."""
 
 
 @dataclass(frozen=True)
@@ -88,7 +94,15 @@ def convert(e: Expr, src: Unit, dst: Unit) -> Expr:
         return replace(e, ty=Type(e.ty.base, dst))
     if isinstance(e, Const):
         exact = _exact(e) * factor
-        value: float | int = int(exact) if exact.denominator == 1 and ty.base == "int" else float(exact)
+        value: float | int
+        if exact.denominator == 1 and ty.base == "int":
+            if abs(exact) > MAX_INT:
+                raise FoldLimitError(f"{e.text or e.value} {src} is {exact} {dst}, beyond 2^53 (limit)")
+            value = int(exact)
+        else:
+            if abs(exact) > MAX_REAL:
+                raise FoldLimitError(f"{e.text or e.value} {src} in {dst} is beyond the float64 range (limit)")
+            value = float(exact)
         return Const(value, str(exact), line=e.line, col=e.col, ty=ty)
     return Convert(e, factor, line=e.line, col=e.col, ty=ty)
 
@@ -106,9 +120,9 @@ class _Resolver(ExprVisitor[Expr]):
             try:
                 unit = parse_unit(e.unit)
             except UnitParseError as exc:
-                raise _Fail(e, "unit", str(exc)) from None
+                raise _Fail(e, "limit" if isinstance(exc, UnitLimitError) else "unit", str(exc)) from None
         if isinstance(e.value, int) and not isinstance(e.value, bool):
-            return replace(e, ty=Type("int", unit))
+            return Const(e.value, e.text, e.unit, line=e.line, col=e.col, ty=Type("int", unit))
         if unit.dims[3] != 0:
             raise _Fail(e, "unit", f"a tick count must be a whole number, not {e.text}")
         return replace(e, ty=Type("real", unit))
@@ -120,7 +134,7 @@ class _Resolver(ExprVisitor[Expr]):
             if e.name.startswith("__"):
                 hint = "dunder names are never evaluated; expressions may use only the spec's own names"
             raise _Fail(e, "unknown-name", f"unknown name '{e.name}' in {self.scope.what}", hint)
-        return replace(e, kind=sym.kind, ty=sym.type)
+        return Name(e.name, sym.kind, line=e.line, col=e.col, ty=sym.type)
 
     def visit_Convert(self, e: Convert) -> Expr:  # pragma: no cover - parser never emits it
         return e
@@ -162,7 +176,7 @@ class _Resolver(ExprVisitor[Expr]):
                 hint = f"give the number its unit, e.g. '1 {other.text}'"
             raise _Fail(node, "unit", f"{ctx} {ua.describe()} [{ua}] with {ub.describe()} [{ub}]", hint)
         if ua != ub:
-            b = convert(b, ub, ua)
+            b = _convert(b, ub, ua)
         return a, b
 
     def visit_Neg(self, e: Neg) -> Expr:
@@ -186,8 +200,8 @@ class _Resolver(ExprVisitor[Expr]):
         assert a.ty is not None and b.ty is not None
         if e.op == "*":
             base = "int" if a.ty.base == b.ty.base == "int" else "real"
-            return replace(e, lhs=a, rhs=b, ty=Type(base, a.ty.unit * b.ty.unit))  # type: ignore[arg-type]
-        return replace(e, lhs=a, rhs=b, ty=Type("real", a.ty.unit / b.ty.unit))
+            return replace(e, lhs=a, rhs=b, ty=Type(base, _unit(e, a.ty.unit * b.ty.unit)))  # type: ignore[arg-type]
+        return replace(e, lhs=a, rhs=b, ty=Type("real", _unit(e, a.ty.unit / b.ty.unit)))
 
     def visit_Compare(self, e: Compare) -> Expr:
         a = self.visit(e.lhs)
@@ -273,7 +287,7 @@ class _Resolver(ExprVisitor[Expr]):
             raise _Fail(e, "unit", f"'{e.func}' takes an angle, but this is {t0.unit.describe()} [{t0.unit}]")
         arg = args[0]
         if t0.unit.scale != 1:
-            arg = convert(arg, t0.unit, parse_unit("deg"))
+            arg = _convert(arg, t0.unit, parse_unit("deg"))
         return replace(e, args=(arg,), ty=Type("real", DIMENSIONLESS))
 
     def property_fn(self, e: Call) -> Expr:
@@ -287,6 +301,21 @@ class _Resolver(ExprVisitor[Expr]):
         if sym is None:
             raise _Fail(e.args[0], "unknown-name", f"'{e.func}' of unknown name '{name}'", suggest(name, table))
         return Name(name, sym.kind, line=e.line, col=e.col, ty=sym.type)
+
+
+def _unit(node: Expr, u: Unit) -> Unit:
+    """A unit computed by ``*`` or ``/``, within the limits of :func:`check_unit`."""
+    try:
+        return check_unit(u)
+    except UnitLimitError as exc:
+        raise _Fail(node, "limit", str(exc)) from None
+
+
+def _convert(e: Expr, src: Unit, dst: Unit) -> Expr:
+    try:
+        return convert(e, src, dst)
+    except FoldLimitError as exc:
+        raise _Fail(e, "limit", str(exc)) from None
 
 
 def _is_square(n: int) -> bool:

@@ -23,8 +23,9 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from fractions import Fraction
 
-from .errors import Diagnostic, SpecError, SpecTypeError, suggest
+from .errors import Diagnostic, SpecError, SpecLimitError, SpecTypeError, suggest
 from .expr import BOOL, Const, Convert, Expr, Neg
+from .limits import MAX_INT, MAX_REAL, MAX_TICK_COUNT
 from .model import Apply, If, Parameter, Spec, Stmt
 from .parser import Source, parse_expr
 from .resolve import Scope, resolve_expr
@@ -207,6 +208,11 @@ def _literal(e: Expr) -> tuple[Fraction | bool, Expr] | None:
     return None
 
 
+def _short(exact: Fraction) -> str:
+    text = str(exact)
+    return text if len(text) <= 24 else f"~1e{len(str(abs(exact.numerator))) - len(str(exact.denominator))}"
+
+
 def _text(v: object) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -284,8 +290,15 @@ def with_parameters(spec: Spec, values: Mapping[str, object], *, origin: str = "
             if p.unit.dims[3] != 0 and exact < 0:
                 bad("range", f"'{name}' is a duration in ticks and cannot be negative")
                 continue
+            if abs(exact) > (MAX_TICK_COUNT if p.unit.dims[3] != 0 else MAX_INT):
+                what = f"{MAX_TICK_COUNT} ticks" if p.unit.dims[3] != 0 else "2^53"
+                bad("limit", f"'{name}' = {_short(exact)} {p.unit} is beyond {what} (limit)")
+                continue
             out: float | int = int(exact)
         else:
+            if abs(exact) > MAX_REAL:
+                bad("limit", f"'{name}' = {_short(exact)} {p.unit} is beyond the float64 range (limit)")
+                continue
             out = float(exact)
         if p.range is not None and not (p.range[0] <= out <= p.range[1]):
             u = "" if p.unit.dimensionless else f" {p.unit}"
@@ -294,7 +307,7 @@ def with_parameters(spec: Spec, values: Mapping[str, object], *, origin: str = "
             continue
         new[name] = out
     if diags:
-        raise SpecTypeError(diags, source)
+        raise (SpecLimitError if any(d.code == "limit" for d in diags) else SpecTypeError)(diags, source)
     params: tuple[Parameter, ...] = tuple(replace(p, value=new[p.name]) if p.name in new else p
                                           for p in spec.parameters)
     shown = ", ".join(f"{k}={t.strip()}" for k, t in items)

@@ -12,7 +12,9 @@ import re
 from dataclasses import dataclass
 from fractions import Fraction
 
-__all__ = ["DIMENSIONLESS", "TICK", "Unit", "UnitParseError", "parse_unit"]
+from .limits import MAX_UNIT_ATOMS, MAX_UNIT_EXPONENT, MAX_UNIT_SCALE_EXP10
+
+__all__ = ["DIMENSIONLESS", "TICK", "Unit", "UnitLimitError", "UnitParseError", "check_unit", "parse_unit"]
 
 _DIM_NAMES = ("m", "s", "deg", "tick")
 
@@ -113,6 +115,24 @@ class UnitParseError(ValueError):
     """A unit string that is not a product/quotient of known unit names."""
 
 
+class UnitLimitError(UnitParseError):
+    """A unit past a limit of :mod:`pss_spec.limits` (exponent, number of names, scale)."""
+
+
+_SCALE_HI = Fraction(10) ** MAX_UNIT_SCALE_EXP10
+_SCALE_LO = 1 / _SCALE_HI
+
+
+def check_unit(u: Unit) -> Unit:
+    """``u`` itself, or :class:`UnitLimitError` when a dimension's exponent or the scale is
+    past the limits (so that no unit conversion factor overflows a float64)."""
+    if any(abs(d) > MAX_UNIT_EXPONENT for d in u.dims):
+        raise UnitLimitError(f"unit {_short(u.text)} has an exponent beyond {MAX_UNIT_EXPONENT} (limit)")
+    if not _SCALE_LO <= u.scale <= _SCALE_HI:
+        raise UnitLimitError(f"unit {_short(u.text)} has a scale beyond 1e{MAX_UNIT_SCALE_EXP10} (limit)")
+    return u
+
+
 def parse_unit(text: str) -> Unit:
     """Parse ``m``, ``km/h``, ``m/s^2``, ``1``, ``ticks`` ... into a :class:`Unit`."""
     src = text.strip()
@@ -123,11 +143,12 @@ def parse_unit(text: str) -> Unit:
     pos = 0
     sign = 1
     first = True
+    atoms = 0
     while pos < len(src):
         if not first:
             op = src[pos]
             if op not in "*/":
-                raise UnitParseError(f"unexpected {op!r} in unit {text!r}")
+                raise UnitParseError(f"unexpected {op!r} in unit {_short(text)}")
             sign = 1 if op == "*" else -1
             pos += 1
         if first and src.startswith("1/"):
@@ -135,11 +156,19 @@ def parse_unit(text: str) -> Unit:
             pos = 2
         m = _ATOM_RE.match(src, pos)
         if not m:
-            raise UnitParseError(f"cannot read unit {text!r} at {src[pos:]!r}")
+            raise UnitParseError(f"cannot read unit {_short(text)} at {_short(src[pos:])}")
         name, exp_text = m.group(1), m.group(2)
         if name not in UNIT_ATOMS:
-            raise UnitParseError(f"unknown unit {name!r} (known: {', '.join(sorted(UNIT_ATOMS))})")
+            raise UnitParseError(f"unknown unit {_short(name)} (known: {', '.join(sorted(UNIT_ATOMS))})")
+        atoms += 1
+        if atoms > MAX_UNIT_ATOMS:
+            raise UnitLimitError(f"unit {_short(text)} has more than {MAX_UNIT_ATOMS} unit names (limit)")
+        # the digits are bounded before int(): no huge exponent is ever computed
+        if exp_text and len(exp_text.lstrip("-")) > 3:
+            raise UnitLimitError(f"unit exponent in {_short(text)} beyond {MAX_UNIT_EXPONENT} (limit)")
         exp = int(exp_text) if exp_text else 1
+        if abs(exp) > MAX_UNIT_EXPONENT:
+            raise UnitLimitError(f"unit exponent {exp} in {_short(text)} beyond {MAX_UNIT_EXPONENT} (limit)")
         d, s = UNIT_ATOMS[name]
         for i in range(4):
             dims[i] += sign * exp * d[i]
@@ -147,4 +176,8 @@ def parse_unit(text: str) -> Unit:
         pos = m.end()
         first = False
     canon = "ticks" if src in ("tick", "step", "steps") else src
-    return Unit((dims[0], dims[1], dims[2], dims[3]), scale, canon)
+    return check_unit(Unit((dims[0], dims[1], dims[2], dims[3]), scale, canon))
+
+
+def _short(text: str) -> str:
+    return repr(text if len(text) <= 40 else text[:37] + "...")

@@ -3,23 +3,38 @@ strings, numbers, bools, nulls, lists and string-keyed maps.
 
 PyYAML composes the node graph (C parser when available, safe resolver); this module walks
 it iteratively with limits, so that no YAML tag constructs an object, duplicate keys are
-errors, alias expansion is bounded, and deep nesting is refused before any recursion.
+errors, alias expansion is bounded, and deep nesting is refused before any recursion. An
+explicitly tagged scalar must be valid for its tag (``!!bool banana`` is an error, not false),
+and a number is bounded as text before it is converted (:mod:`pss_spec.limits`).
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from typing import Any
 
 import yaml
 
 from .errors import Diagnostic, SpecLimitError, SpecSyntaxError
+from .limits import MAX_FILE_BYTES, MAX_NUMBER_CHARS, MAX_YAML_DEPTH, MAX_YAML_NODES
+from .parser import check_number_text
 
 __all__ = ["MAX_DEPTH", "MAX_FILE_BYTES", "MAX_NODES", "YNode", "parse_yaml"]
 
-MAX_FILE_BYTES = 1 << 20
-MAX_DEPTH = 40
-MAX_NODES = 50_000
+MAX_DEPTH = MAX_YAML_DEPTH  # the names this module always had (values: pss_spec.limits)
+MAX_NODES = MAX_YAML_NODES
+
+# What a scalar of each tag may be written as (YAML 1.1, ASCII digits only). An implicitly
+# resolved scalar always matches; an explicitly tagged one (``!!bool banana``) must too.
+_BOOL_TEXT = {"yes", "Yes", "YES", "no", "No", "NO", "true", "True", "TRUE", "false", "False", "FALSE",
+              "on", "On", "ON", "off", "Off", "OFF"}
+_NULL_TEXT = {"", "~", "null", "Null", "NULL"}
+_INT_RE = re.compile(r"[-+]?(?:0[xX][0-9a-fA-F_]+|0[oObB][0-9_]+|[0-9][0-9_]*(?::[0-5]?[0-9])*)")
+_FLOAT_RE = re.compile(
+    r"[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?"
+    r"|[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*|[-+]?\.(?:inf|Inf|INF)|\.(?:nan|NaN|NAN)"
+)
 
 _SCALAR_TAGS = {
     "tag:yaml.org,2002:str",
@@ -48,6 +63,7 @@ class YNode:
     quoted: bool = False
     style: str = ""  # the scalar style: '', "'", '"', '|' or '>'
     key_pos: dict[str, tuple[int, int]] | None = None  # for maps: each key's own position
+    end: tuple[int, int] | None = None  # for scalars: 1-based line/col just past the scalar
 
     def get(self, key: str) -> YNode | None:
         return self.value.get(key) if isinstance(self.value, dict) else None
@@ -85,11 +101,31 @@ def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
     v = node.value
     if tag == "tag:yaml.org,2002:str":
         return v
+
+    def bad(what: str) -> SpecSyntaxError:
+        m = node.start_mark
+        shown = v if len(v) <= 24 else v[:21] + "..."
+        return SpecSyntaxError(
+            [Diagnostic(file, m.line + 1, m.column + 1, "yaml-tag", f"{shown!r} is not a valid YAML {what}")], text
+        )
+
     if tag == "tag:yaml.org,2002:null":
+        if v not in _NULL_TEXT:
+            raise bad("null (~, null)")
         return None
     if tag == "tag:yaml.org,2002:bool":
+        if v not in _BOOL_TEXT:
+            raise bad("bool (true/false, yes/no, on/off)")
         return v.lower() in ("true", "yes", "on")
+    if len(v) > MAX_NUMBER_CHARS:  # bounded before any conversion (int(), float())
+        m = node.start_mark
+        raise SpecLimitError(
+            [Diagnostic(file, m.line + 1, m.column + 1, "limit", f"number longer than {MAX_NUMBER_CHARS} characters")],
+            text,
+        )
     if tag == "tag:yaml.org,2002:int":
+        if not _INT_RE.fullmatch(v):
+            raise bad("integer")
         s = v.replace("_", "")
         try:
             if s.lower().startswith(("0x", "-0x", "+0x")):
@@ -105,6 +141,8 @@ def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
                 [Diagnostic(file, m.line + 1, m.column + 1, "yaml", f"unreadable integer {v!r}")], text
             ) from None
     # float
+    if not _FLOAT_RE.fullmatch(v):
+        raise bad("number")
     s = v.replace("_", "").lower()
     if s in (".inf", "+.inf"):
         return float("inf")
@@ -112,6 +150,10 @@ def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
         return float("-inf")
     if s == ".nan":
         return float("nan")
+    problem = check_number_text(s)
+    if problem:
+        m = node.start_mark
+        raise SpecLimitError([Diagnostic(file, m.line + 1, m.column + 1, "limit", problem)], text)
     try:
         if ":" in s:
             raise ValueError
@@ -171,7 +213,9 @@ def _convert(root: yaml.Node, file: str, text: str) -> YNode:
         if isinstance(node, yaml.ScalarNode):
             if node.tag not in _SCALAR_TAGS:
                 raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)
-            yn = YNode(_scalar(node, file, text), line, col, node.style in ("'", '"'), node.style or "")
+            e = node.end_mark
+            value = _scalar(node, file, text)
+            yn = YNode(value, line, col, node.style in ("'", '"'), node.style or "", end=(e.line + 1, e.column + 1))
         elif isinstance(node, yaml.SequenceNode):
             if node.tag != _SEQ_TAG:
                 raise SpecSyntaxError([diag(node, "yaml-tag", f"YAML tag {node.tag!r} is not allowed in a spec")], text)

@@ -50,6 +50,25 @@ def _import_project_modules() -> list[str]:
 PROJECT_MODULES = _import_project_modules()
 
 
+def _no_local_constants() -> None:
+    """Hypothesis (6.1xx) also draws, with a small probability, constants it mines from every
+    *local* module loaded (numbers and strings in the project's own source). Even derandomized,
+    a run then depends on the project's code: adding a module or a constant anywhere changes
+    what a machine draws, and a search that found a violation in 30 examples may stop finding
+    it (seen: a new CLI helper module made the released spec's stop_hold search miss). The
+    suite's strategies already aim at the spec's thresholds, so the pool is switched off here:
+    draws depend on the test and its strategies only. Private API, pinned Hypothesis version;
+    tests/test_order_independence.py fails if the patch stops taking effect."""
+    from hypothesis.internal.conjecture import providers
+
+    empty = providers.Constants()
+    providers._get_local_constants = lambda: empty
+    providers.CONSTANTS_CACHE.cache.clear()
+
+
+_no_local_constants()
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     if os.environ.get("PSS_TEST_ORDER", "") == "reverse":
         items.reverse()

@@ -200,12 +200,21 @@ def _objects(a: Any) -> np.ndarray:
     return out
 
 
+def _plain(a: list[Any] | tuple[Any, ...]) -> bool:
+    """A list numpy reads item for item: every item a number of one and the same type."""
+    kinds = {type(x) for x in a}
+    return len(kinds) <= 1 and all(issubclass(k, (int, float, np.generic)) for k in kinds)
+
+
 def _lanes(a: Any, n: int, name: str = "") -> np.ndarray:
     """One value per lane, or one value broadcast; any other shape is an InputShapeError."""
-    try:
-        v = np.asarray(a)
-    except Exception:  # a ragged sequence, or elements whose conversion raises
-        v = _objects(a)
+    if isinstance(a, (list, tuple)) and not _plain(a):
+        v = _objects(a)  # one item per lane; numpy would coerce mixed items to one type
+    else:
+        try:
+            v = np.asarray(a)
+        except Exception:  # a ragged sequence, or elements whose conversion raises
+            v = _objects(a)
     if v.shape == (n,):
         return v
     if v.ndim == 0:

@@ -220,6 +220,13 @@ def test_spec_names_never_shadow_the_runtime(old: str, new: str) -> None:
         assert np.array_equal(got[k], want[k]), k
 
 
+def test_a_state_named_like_the_failsafe_mode_is_rejected() -> None:
+    text = re.sub(r"\bz6\b", "failsafe", PSS.read_text())
+    with pytest.raises(SpecError) as info:
+        load(text)
+    assert info.value.first.code == "name" and "reserved" in info.value.first.message
+
+
 # --- the generator's self-check ---------------------------------------------------------------------
 
 def _names_that_matter(src: str, mine: set[str]) -> set[str]:

@@ -48,7 +48,7 @@ class RaisesOnEq:
 
 HOSTILE: list[Any] = [None, math.nan, math.inf, -math.inf, "1.0", b"1", [1.0], {}, RaisesOnFloat(), RaisesOnEq(),
                       fractions.Fraction(1, 3), Decimal("0.25"), Decimal("NaN"), 10**400, True, np.float32(0.5),
-                      np.int64(1), 1 + 2j]
+                      np.int64(1), 1 + 2j, "", "nan"]
 
 
 def valid_value(inp: Input) -> st.SearchStrategy[Any]:
@@ -72,17 +72,12 @@ def batches(draw: st.DrawFn, spec: Spec) -> list[list[dict[str, Any]]]:
     return [[{i.name: draw(lane_value(i)) for i in spec.inputs} for _ in range(lanes)] for _ in range(ticks)]
 
 
-def column(values: list[Any]) -> np.ndarray:
-    """One input column as the caller would pass it: numeric when numpy can, else object."""
-    try:
-        a = np.array(values)
-    except (ValueError, OverflowError):
-        a = None
-    if a is None or a.shape != (len(values),):
-        a = np.empty(len(values), dtype=object)
-        for k, v in enumerate(values):
-            a[k] = v
-    return a
+def column(values: list[Any]) -> Any:
+    """One input column as a caller would pass it: a numeric array where the lanes allow one,
+    else the plain list (numpy would turn ``[0.0, "1.0"]`` into strings: every lane a string)."""
+    if all(type(v) in (float, int, bool) for v in values):
+        return np.array(values)
+    return values
 
 
 @pytest.mark.parametrize("name", sorted(SPECS))

@@ -18,7 +18,7 @@ __all__ = ["discrete_states", "input_traces", "interesting_values", "spec_texts"
 _REAL_INPUTS = {  # name: (unit, low, high)
     "r0": ("", -50.0, 50.0),
     "r1": ("", -20.0, 20.0),
-    "r2": ("", -1.0, 1.0),
+    "r2": ("", -10.0, 10.0),  # wide enough for every constant an output may set (0.5, 2, c0, c1)
 }
 
 
@@ -148,9 +148,11 @@ def spec_texts(draw: st.DrawFn, max_rules: int = 5) -> str:
         guards[f"u{gi + 1}"] = draw(_cond(2, [*reals, "r2"], gb))
     outputs = {
         "y1": ("z1", "{}"),
-        "y2": ("z2", f"{{r2: '{draw(_num(1, ['r2', 'd0', 'hold']))}', b: {draw(st.sampled_from(['true', 'false']))}}}"),
+        "y2": ("z2", f"{{r2: 'min(max({draw(_num(1, ['r2', 'd0', 'hold']))}, -10), 10)', "
+                     f"b: {draw(st.sampled_from(['true', 'false']))}}}"),
         "y3": ("z3", f"{{r2: {draw(st.sampled_from(['0', 'c0', 'hold', '-r2']))}, "
-                     f"r0: '{draw(_num(1, ['r0', 'r2']))}'}}"),
+                     # clamped: a constant expression outside the channel's range is a spec error
+                     f"r0: 'min(max({draw(_num(1, ['r0', 'r2']))}, -50), 50)'}}"),
     }
     ctx = {"outputs": list(outputs), "counters": counters, "flags": flags, "guards": list(guards),
            "reals": reals, "bools": [*bools, *flags]}
