@@ -62,9 +62,16 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
 
 @cli_main("pss-check")
 def main(argv: list[str] | None = None) -> int:
+    rest = sys.argv[1:] if argv is None else argv
+    if rest and rest[0] == "diff":  # the subcommand: pss-check diff OLD.yaml NEW.yaml (pss_check.diff)
+        from . import diff
+        return diff.main(rest[1:])
     ap = _Parser(prog="pss-check", description="Check a PSS spec: overlaps, reachability, properties.",
                  epilog=exit_codes_epilog("1 a property is refuted or an expect: is not met",
-                                          "3 no error, but some verdict is unknown"))
+                                          "3 no error, but some verdict is unknown")
+                 + " Subcommand: 'pss-check diff OLD.yaml NEW.yaml' decides whether two specs give the same "
+                 "commands on every input sequence, else prints the shortest distinguishing one "
+                 "(see 'pss-check diff --help').")
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
     ap.add_argument("--only", nargs="+", choices=ANALYSES, metavar="ANALYSIS",
