@@ -376,11 +376,9 @@ def test_fuzz_slice_gives_spec_error_or_a_valid_model():
 
 
 @pytest.mark.slow
-def test_fuzz_100k_gives_spec_error_or_a_valid_model(request):
-    """100 000 cases (about half an hour): run with ``-m slow``; PSS_LIMITS_FUZZ_CASES=N runs N."""
-    env = os.environ.get("PSS_LIMITS_FUZZ_CASES")
-    if env is None and "slow" not in (request.config.getoption("markexpr") or ""):
-        pytest.skip("100 000 fuzz cases: select with -m slow, or set PSS_LIMITS_FUZZ_CASES")
-    n = int(env or "100000")
+def test_fuzz_100k_gives_spec_error_or_a_valid_model():
+    """100 000 cases, part of the thorough profile (about half an hour on 2 cores; the CI profile
+    deselects it); PSS_LIMITS_FUZZ_CASES=N runs N instead."""
+    n = int(os.environ.get("PSS_LIMITS_FUZZ_CASES", "100000"))
     counts = run_fuzz(n, seed0=1_000_000)
     assert sum(counts.values()) == n
