@@ -433,3 +433,20 @@ def test_non_utf8_file_is_a_spec_error(tmp_path):
     with pytest.raises(SpecError) as info:
         pss_spec.load(p)
     assert "UTF-8" in str(info.value)
+
+
+def test_rule_without_when_is_unconditional():
+    """Issue 8 §5: a rule without ``when:`` is a documented default, not an error: its ``do:``
+    runs every tick (docs/spec-language.md); ``else:`` without ``when:`` is an error (above)."""
+    from pss_spec import Interpreter, load
+
+    from .mini import MINI
+
+    text = MINI.replace("failsafe:", "  - id: R3\n    do: [{apply: y2}]\nfailsafe:")
+    spec = load(text)
+    rule = next(r for r in spec.rules if r.id == "R3")
+    assert len(rule.body) == 1 and type(rule.body[0]).__name__ == "Apply"
+    it = Interpreter(spec)
+    slow = dict(vx=0.0, x=0.0, gear=1, throttle=0.4, brake=0.0, reverse=False)
+    out = it.step(slow)
+    assert out["mode"] == "z2" and out["throttle"] == 0  # y2 applied although u1 does not hold
