@@ -73,11 +73,13 @@ def batches(draw: st.DrawFn, spec: Spec) -> list[list[dict[str, Any]]]:
 
 
 def column(values: list[Any]) -> Any:
-    """One input column as a caller would pass it: a numeric array where the lanes allow one,
-    else the plain list (numpy would turn ``[0.0, "1.0"]`` into strings: every lane a string)."""
-    if all(type(v) in (float, int, bool) for v in values):
+    """One input column as a caller would pass it: a numeric array where all lanes hold one number
+    type, else the plain list (numpy would turn ``[0.0, "1.0"]`` into strings and ``[0.0, True]``
+    into floats, losing what the scalar shield sees in each lane)."""
+    kinds = {type(v) for v in values}
+    if len(kinds) == 1 and kinds <= {float, int, bool}:  # numpy keeps every lane's value and kind
         return np.array(values)
-    return values
+    return values  # mixed lanes ([0.0, True] would become [0.0, 1.0] in an array): the plain list
 
 
 @pytest.mark.parametrize("name", sorted(SPECS))
