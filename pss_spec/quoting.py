@@ -15,7 +15,7 @@ import json
 import re
 from xml.sax.saxutils import escape, quoteattr
 
-__all__ = ["c_comment", "one_line", "py_doc", "py_str", "xml_attr", "xml_text"]
+__all__ = ["c_comment", "dot_str", "mermaid_text", "one_line", "py_doc", "py_str", "xml_attr", "xml_text"]
 
 # characters XML 1.0 cannot carry at all (not even as references)
 _XML_BAD = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ufffe\uffff\ud800-\udfff]")
@@ -57,3 +57,19 @@ def xml_text(text: str) -> str:
 def xml_attr(text: str) -> str:
     """A quoted XML attribute value (quotes included), as :func:`xml_text` for its characters."""
     return quoteattr(_XML_BAD.sub(lambda m: ascii(m.group())[1:-1], text))
+
+
+def dot_str(text: str) -> str:
+    """A Graphviz DOT double-quoted string (quotes included): each line of ``text`` made
+    :func:`one_line`, backslashes and quotes escaped, lines joined by DOT's ``\\n``."""
+    parts = [one_line(ln).replace("\\", "\\\\").replace('"', '\\"') for ln in text.split("\n")]
+    return '"' + "\\n".join(parts) + '"'
+
+
+_MERMAID = {"#": "#35;", '"': "#quot;", "<": "#lt;", ">": "#gt;", "|": "#124;", "&": "#amp;", "`": "#96;"}
+
+
+def mermaid_text(text: str) -> str:
+    """Text for inside a double-quoted Mermaid label: one line, and every character Mermaid
+    treats as syntax there (quotes, ``|``, ``< >``, ``&``, backticks, ``#``) as its entity code."""
+    return "".join(_MERMAID.get(ch, ch) for ch in one_line(text))

@@ -24,6 +24,7 @@ import pytest
 import yaml
 
 import pss_codegen
+from pss_check.export_diagram import export_dot, export_mermaid
 from pss_check.export_promela import export_promela
 from pss_check.export_uppaal import export_uppaal
 from pss_codegen.batch import generate_batch
@@ -145,6 +146,15 @@ def test_text_fields_never_become_code(payload: str, tmp_path: Path, monkeypatch
     decl = root.findtext("declaration") or ""
     assert all("canary" not in ln.split("//", 1)[0].lower() for ln in decl.splitlines())
     assert len(root.findall(".//declaration")) == 1 + len(root.findall(".//template/declaration"))
+    # DOT and Mermaid: the payload only inside quoted labels (or the one-line header comment)
+    dot = export_dot(spec)
+    body = [ln for ln in dot.splitlines() if not ln.startswith("//")]
+    assert len(dot.splitlines()) == len(export_dot(load(PSS)).splitlines())
+    assert all("canary" not in re.sub(r'"(\\.|[^"\\])*"', "", ln).lower() for ln in body)
+    mmd = export_mermaid(spec)
+    assert len(mmd.splitlines()) == len(export_mermaid(load(PSS)).splitlines())
+    assert all("canary" not in re.sub(r'"[^"]*"', "", ln).lower() for ln in mmd.splitlines()
+               if not ln.startswith("%%"))
     _no_canary(tmp_path)
 
 
