@@ -35,15 +35,6 @@ from pss_spec.clitools import (
 __all__ = ["UsageError", "main"]
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("pss-toolkit")
-    except PackageNotFoundError:  # pragma: no cover - running from a source tree
-        return "unknown"
-
-
 def _out_dir(path: str) -> Path:
     return check_output_dir(path, "--out")
 
@@ -156,7 +147,6 @@ def _cmd_info(args: argparse.Namespace) -> int:
 def _parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog="pss-policy", description=__doc__, epilog=exit_codes_epilog(),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     fmt = argparse.ArgumentDefaultsHelpFormatter
     g = sub.add_parser("gen-data", help="expert demonstrations on the even slots, as shards", formatter_class=fmt)

@@ -17,7 +17,6 @@ from pss_spec import SpecError, load
 from pss_spec.clitools import OneLineParser, check_output_file, cli_main, exit_codes_epilog, write_output
 
 from .batch import generate_batch
-from .emit import GENERATOR_VERSION
 from .scalar import generate_scalar
 
 __all__ = ["main"]
@@ -37,7 +36,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", action="store_true", help="generate the numpy BatchShield module instead")
     p.add_argument("--check", action="store_true",
                    help="do not write: exit 1 when OUT differs from what SPEC generates")
-    p.add_argument("--version", action="version", version=f"pss-codegen {GENERATOR_VERSION}")
     return p
 
 

@@ -22,7 +22,15 @@ import time
 import traceback
 from pathlib import Path
 
-from pss_spec.clitools import UsageError, at_least, cli_main, debug_enabled, exit_codes_epilog, output_dir_problem
+from pss_spec.clitools import (
+    UsageError,
+    at_least,
+    cli_main,
+    debug_enabled,
+    exit_codes_epilog,
+    output_dir_problem,
+    toolkit_version,
+)
 
 from .configs import Config, fault_names, select, standard_configs
 
@@ -52,6 +60,8 @@ def check_out(path: Path) -> str | None:
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="pss-eval", description="Rerun the PSS paper's closed-loop study in the simulator.",
                  epilog=exit_codes_epilog("1 a run failed (a worker's exception, in one line)"))
+    ap.add_argument("--version", action="version", version=f"pss-eval {toolkit_version()}",
+                    help="print the toolkit's version and exit")
     ap.add_argument("--policy", default="transformer", help="transformer (default) | expert | module:factory")
     ap.add_argument("--configs", action="append", default=None, metavar="NAMES",
                     help="configurations or groups (main, ablations, sweep, faults, all), comma-separated or "

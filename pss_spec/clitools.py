@@ -26,7 +26,7 @@ import textwrap
 import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 from .errors import SpecError
 
@@ -52,6 +52,7 @@ __all__ = [
     "output_file_problem",
     "positive",
     "spec_error_line",
+    "toolkit_version",
     "write_output",
 ]
 
@@ -77,10 +78,26 @@ class OneLineParser(argparse.ArgumentParser):
     Subparsers made with ``add_subparsers`` are of this class too.
     """
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        if self.prog and " " not in self.prog:  # every console script; not its subcommands
+            self.add_argument("--version", action="version", version=f"{self.prog} {toolkit_version()}",
+                              help="print the toolkit's version and exit")
+
     def error(self, message: str) -> NoReturn:
         top = self.prog.split()[0] if self.prog else "error"
         print(f"{self.prog}: error: {message} (see '{top} --help')", file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
+
+
+def toolkit_version() -> str:
+    """The installed pss-toolkit version ("unknown" when run from a bare source tree)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pss-toolkit")
+    except PackageNotFoundError:  # pragma: no cover - not installed
+        return "unknown"
 
 
 def exit_codes_epilog(*specific: str, usage: str = "bad usage or invalid spec") -> str:

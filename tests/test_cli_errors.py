@@ -330,3 +330,14 @@ def test_a_closed_pipe_is_quiet(argv):
     err = p.stderr.read().decode()
     assert p.wait(timeout=120) == EXIT_PIPE
     assert err == ""
+
+
+@pytest.mark.parametrize("tool", sorted(TOOLS))
+def test_every_console_script_prints_its_version(tool: str, capsys: pytest.CaptureFixture[str]) -> None:
+    """Issue 8 §4: every console script accepts --version (one line: PROG VERSION, exit 0)."""
+    from pss_spec.clitools import toolkit_version
+
+    if tool == "pss-policy":
+        pytest.importorskip("torch")
+    assert _run(tool, ["--version"]) == 0
+    assert capsys.readouterr().out == f"{tool} {toolkit_version()}\n"
