@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pss_spec.model import Apply, Assign, Loc, Spec
+from pss_spec.printer import show
 
 from .abstract import Abstraction, Unsupported, abstract
 from .explore import Graph, explore
@@ -289,6 +290,15 @@ def _dead(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool
     return unknown
 
 
+def _writer(s: Any) -> str:
+    """How a command writer is named in an overlap: its output (``y2``) or ``set throttle``."""
+    return s.output if isinstance(s, Apply) else f"set {s.target}"
+
+
+def _verb(s: Any) -> str:
+    return f"apply {s.output}" if isinstance(s, Apply) else f"set {s.target}: {show(s.expr)}"
+
+
 def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
     spec = g.spec
     for (a, b, ch), (node, cls) in sorted(g.overlaps.items()):
@@ -296,11 +306,11 @@ def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
         sb, lb = g.stmts[b]
         trace, st, inp = _witness(g, ab, node, cls)
         last = trace[-1]
-        assert isinstance(sa, Apply) and isinstance(sb, Apply)
-        msg = (f"{la} ({sa.output}) and {lb} ({sb.output}) both hold in one tick and write different "
+        wa, wb = _writer(sa), _writer(sb)
+        msg = (f"{la} ({wa}) and {lb} ({wb}) both hold in one tick and write different "
                f"values to '{ch}'; {lb} wins by the declared order (out {ch}={_num(last.outputs[ch])})")
-        det = [f"{spec.file}:{sa.loc.line}: {la} apply {sa.output}",
-               f"{spec.file}:{sb.loc.line}: {lb} apply {sb.output}",
+        det = [f"{spec.file}:{sa.loc.line}: {la} {_verb(sa)}",
+               f"{spec.file}:{sb.loc.line}: {lb} {_verb(sb)}",
                f"witness inputs: {fmt_inputs(spec, inp)}", f"discrete state: {fmt_state(st)}",
                "tick-by-tick inputs from reset:", *trace_table(spec, trace)]
         findings.append(Finding("warning", "overlap", msg, sb.loc, det,

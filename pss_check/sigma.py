@@ -105,8 +105,10 @@ class SigmaEngine:
         self.pred_pos = {t: j for j, t in enumerate(self.pred_ids)}
         # leaf codes: 2 * leaf index + bit (the value of a boolean leaf)
         self.radix = [2 * len(self.leaves[v]) for v in self.var_names]
-        # writers per channel (for last-writer) and the Apply pairs (for overlaps)
-        self.apply_ids = [i for i, (s, _l) in enumerate(self.stmts) if isinstance(s, Apply)]
+        # writers per channel (for last-writer) and the command writers compared for overlaps: every
+        # Apply, and every `set:` on a command channel (the same conflict in the other spelling)
+        self.apply_ids = [i for i, (s, _l) in enumerate(self.stmts)
+                          if isinstance(s, Apply) or (isinstance(s, Assign) and s.target_kind != "var")]
         self.writers: dict[str, list[int]] = {c: [] for c in spec.commands}
         for i, (s, _l) in enumerate(self.stmts):
             if isinstance(s, Assign) and s.target_kind != "var":
@@ -117,6 +119,9 @@ class SigmaEngine:
         self.apply_expr: dict[tuple[int, str], Any] = {}
         for i in self.apply_ids:
             s = self.stmts[i][0]
+            if isinstance(s, Assign):
+                self.apply_expr[(i, s.target)] = s.expr
+                continue
             assert isinstance(s, Apply)
             for a in spec.output_by_name[s.output].assigns:
                 self.apply_expr[(i, a.target)] = a.expr

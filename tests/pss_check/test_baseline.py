@@ -70,14 +70,18 @@ def test_the_mirror_a_fix_is_reported_fixed_and_is_not_an_error() -> None:
     base = {e.key: e for e in baseline.entries(bad)}
     good = _run((SPECS / "pss.yaml").read_text())
     c = baseline.compare(good, base, "bad.baseline.json")
-    assert {e.key for e in c.fixed} == {"property:edge_forces_reverse", "property:stop_output"}
+    fixed = {e.key for e in c.fixed}
+    assert {k for k in fixed if k.startswith("property:")} == {"property:edge_forces_reverse", "property:stop_output"}
+    # R_fast's set: {throttle: 0.2} overlapped every throttle override (issue 8: set: is compared too)
+    assert {k for k in fixed if k.startswith("overlap:")} and all("R_fast" in k for k in fixed - {
+        "property:edge_forces_reverse", "property:stop_output"})
     improved = {n.key: (o.evidence["ticks"], n.evidence["ticks"]) for o, n in c.improved}
     # speed_limit: 8 ticks again; recovery_returns_nominal: same 35 ticks without R_fast firing
     assert improved == {"property:speed_limit": (1, 8), "property:recovery_returns_nominal": (35, 35)}
     assert c.regressions == 0
     fs = baseline.findings(c, None)
     assert not [f for f in fs if f.severity == "error"]
-    assert sum(f.code == "baseline-fixed" for f in fs) == 2
+    assert sum(f.code == "baseline-fixed" for f in fs) == len(fixed)
 
 
 def _tiny_with_overlap() -> str:
