@@ -9,6 +9,7 @@ produce from reset. :func:`replay_file` runs it through the generated Shield
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -44,25 +45,37 @@ def write_traces(spec: Spec, verdicts: list[Verdict], out_dir: Path) -> list[Pat
         written.append(p)
         inputs = [t.inputs for t in v.trace]
         test = out_dir / f"test_{v.prop.id}_regression.py"
-        test.write_text(_regression(spec, v, inputs))
+        test.write_text(_regression(spec, v, inputs, _relative_spec(spec, out_dir)))
         written.append(test)
     return written
 
 
-def _regression(spec: Spec, v: Verdict, inputs: list[dict[str, Any]]) -> str:
+def _relative_spec(spec: Spec, out_dir: Path) -> str | None:
+    """The spec's path relative to the folder of the saved test, or None (a spec given as text)."""
+    if spec.file.startswith("<") or not Path(spec.file).is_file():
+        return None
+    return Path(os.path.relpath(Path(spec.file).resolve(), out_dir.resolve())).as_posix()
+
+
+def _regression(spec: Spec, v: Verdict, inputs: list[dict[str, Any]], rel: str | None = None) -> str:
     lines = ",\n        ".join(repr(i) for i in inputs)
     expected = v.trace[-1].outputs
     head = py_doc(f"Regression for property {v.prop.id} ({v.verdict}), found by pss-check on {spec.file}.")
+    spec_expr = (f"Path(__file__).resolve().parent / {py_str(rel)}" if rel is not None
+                 else f"Path({py_str(spec.file)})")
     return f'''"""{head}
 
 Ready-to-paste Hypothesis decorator for a test taking ``trace`` (a list of input dicts):
 
     @example(trace=TRACE)
 """
+from pathlib import Path
+
 from pss_spec import load
 from pss_check.traces import shield_for
 
-SPEC = {py_str(spec.file)}
+# the spec, found relative to this file (so the test runs from any working directory)
+SPEC = {spec_expr}
 TRACE = [
         {lines},
 ]

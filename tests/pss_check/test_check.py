@@ -142,6 +142,29 @@ def test_counterexamples_replay(tiny, tiny_result, tmp_path):
     assert "@example(trace=TRACE)" in reg and "def test_back_replays" in reg
 
 
+def test_saved_regressions_find_their_spec_from_anywhere(tiny, tiny_result, tmp_path):
+    """Issue 8 §4: the saved pytest file locates its spec relative to itself."""
+    import shutil
+    import subprocess
+    import sys
+
+    spec_dir, out = tmp_path / "specs", tmp_path / "ci" / "regressions"
+    spec_dir.mkdir()
+    shutil.copy(TINY, spec_dir / "tiny.yaml")
+    from pss_spec import load as _load
+
+    moved = _load(spec_dir / "tiny.yaml")
+    write_traces(moved, tiny_result.verdicts, out)
+    reg = out / "test_back_regression.py"
+    assert 'Path(__file__).resolve().parent / "../../specs/tiny.yaml"' in reg.read_text()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(reg)], check=False,
+                       cwd=elsewhere,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
 # ---- CLI -----------------------------------------------------------------------------
 def test_cli_exit_codes(tmp_path, capsys):
     assert main([str(TINY)]) == 1

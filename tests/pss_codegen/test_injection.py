@@ -178,8 +178,8 @@ def test_the_spec_file_name_never_becomes_code(tmp_path: Path, monkeypatch: pyte
     assert isinstance(tree.body[0], ast.Expr)
     first = next(n for n in tree.body if isinstance(n, ast.Assign))
     assert isinstance(first.targets[0], ast.Name) and first.targets[0].id == "SPEC"
-    spec_const = first.value
-    assert isinstance(spec_const, ast.Constant) and spec_const.value == str(path)
+    consts = [n.value for n in ast.walk(first.value) if isinstance(n, ast.Constant)]
+    assert consts == [str(path)]  # SPEC = Path("<the hostile name, as one literal>")
     _no_canary(tmp_path)
 
 
