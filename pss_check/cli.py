@@ -77,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", choices=ANALYSES, metavar="ANALYSIS",
                     help=f"run only these analyses ({', '.join(ANALYSES)})")
     ap.add_argument("--timings", action="store_true", help="print the time of each analysis")
+    ap.add_argument("--verbose", action="store_true",
+                    help="text format: also print the input abstraction's feature expressions (long)")
     ap.add_argument("--save-traces", type=Path, metavar="DIR", help="write counterexamples (JSONL + pytest)")
     ap.add_argument("--max-states", type=int, default=200_000,
                     help="exact-exploration budget in states (default 200000); beyond it, proofs come from "
@@ -148,7 +150,7 @@ def main(argv: list[str] | None = None) -> int:
                                            "baseline pins its counterexample (a shorter one would pass "
                                            "unnoticed); write one with --write-baseline", _spec_loc(spec),
                                            data={"key": e.key}))
-    _emit(render(result, args.format, args.timings), args.output)
+    _emit(render(result, args.format, args.timings, args.verbose), args.output)
     if args.save_traces:
         write_traces(spec, result.verdicts, args.save_traces)
     if args.diagram:

@@ -20,11 +20,18 @@ def _short(file: str) -> str:
     return Path(file).name if "/" in file else file
 
 
-def text(r: Result, timings: bool = False) -> str:
+def text(r: Result, timings: bool = False, verbose: bool = False) -> str:
+    """Compiler-style findings, then a verdict table (one line per property) and the finding
+    counts, then the summary line. The abstraction's feature expressions (long) only with
+    ``verbose``."""
     out = []
     for f in r.findings:
         out.append(f"{_short(f.loc.file)}:{f.loc.line}:{f.loc.col}: {f.severity}[{f.code}]: {f.message}")
-        out += [f"    {d}" for d in f.details if d]
+        details = [d for d in f.details if d and (verbose or not d.startswith("feature: "))]
+        out += [f"    {d}" for d in details]
+        if not verbose and any(d.startswith("feature: ") for d in f.details):
+            out.append(f"    ({sum(d.startswith('feature: ') for d in f.details)} feature expressions: --verbose)")
+    out += verdict_table(r)
     n_err = sum(f.severity == "error" for f in r.findings)
     n_warn = sum(f.severity == "warning" for f in r.findings)
     out.append(f"{_short(r.spec.file)}: {n_err} error(s), {n_warn} warning(s); exit {r.exit_code}")
@@ -32,6 +39,25 @@ def text(r: Result, timings: bool = False) -> str:
         out += [f"  time {k}: {v:.3f} s" for k, v in r.timings.items()]
         out.append(f"  time total: {sum(r.timings.values()):.3f} s")
     return "\n".join(out) + "\n"
+
+
+def verdict_table(r: Result) -> list[str]:
+    """One line per property (id, kind, verdict, expect, shortest length) and the finding counts."""
+    if not r.verdicts:
+        return []
+    rows = [("property", "kind", "verdict", "expect", "ticks")]
+    rows += [(v.prop.id, v.prop.kind, v.verdict + (" (!)" if v.is_error else ""), v.prop.expect or "-",
+              str(len(v.trace)) if v.trace else "-") for v in r.verdicts]
+    widths = [max(len(row[k]) for row in rows) for k in range(5)]
+    out = ["verdicts:"] + ["  " + "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
+                           for row in rows]
+    counts: dict[str, int] = {}
+    for f in r.findings:
+        if f.severity in ("error", "warning"):
+            counts[f.code] = counts.get(f.code, 0) + 1
+    if counts:
+        out.append("findings: " + ", ".join(f"{n} {c}" for c, n in sorted(counts.items())))
+    return out
 
 
 def as_json(r: Result) -> dict[str, Any]:
@@ -87,9 +113,9 @@ def junit(r: Result) -> str:
             f'failures="{n_fail}">\n' + "\n".join(cases) + "\n</testsuite>\n")
 
 
-def render(r: Result, fmt: str, timings: bool = False) -> str:
+def render(r: Result, fmt: str, timings: bool = False, verbose: bool = False) -> str:
     if fmt == "text":
-        return text(r, timings)
+        return text(r, timings, verbose)
     if fmt == "json":
         return json.dumps(as_json(r), indent=2, default=str) + "\n"
     if fmt == "sarif":

@@ -263,3 +263,18 @@ def test_sarif_locations_are_relative_to_the_source_root(tiny_result, monkeypatc
     monkeypatch.chdir(tmp_path)  # the spec is not below the working directory: absolute file URI
     loc = sarif(tiny_result)["runs"][0]["results"][0]["locations"][0]["physicalLocation"]["artifactLocation"]
     assert loc == {"uri": TINY.resolve().as_uri()}
+
+
+def test_text_ends_with_a_verdict_table_and_hides_features_unless_verbose(tiny, tiny_result):
+    """Issue 8 §4: one line per property and the finding counts at the end; --verbose features."""
+    from pss_check.report import text
+
+    out = text(tiny_result).splitlines()
+    i = out.index("verdicts:")
+    assert out[i + 1].split() == ["property", "kind", "verdict", "expect", "ticks"]
+    rows = {ln.split()[0]: ln.split()[1:] for ln in out[i + 2:i + 2 + len(tiny_result.verdicts)]}
+    assert rows["back"][:2] == ["response", "refuted"] and rows["back"][-1] == "3"
+    assert rows["cut"] == ["invariant", "proved", "-", "-"]
+    assert out[-2].startswith("findings: ") and "1 overlap" in out[-2]
+    assert not any(ln.strip().startswith("feature: ") for ln in out)
+    assert any(ln.strip().startswith("feature: ") for ln in text(tiny_result, verbose=True).splitlines())
