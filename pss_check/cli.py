@@ -66,12 +66,16 @@ def main(argv: list[str] | None = None) -> int:
     if rest and rest[0] == "diff":  # the subcommand: pss-check diff OLD.yaml NEW.yaml (pss_check.diff)
         from . import diff
         return diff.main(rest[1:])
+    if rest and rest[0] == "robustness":  # pss-check robustness [SPEC] (pss_check.robustness)
+        from . import robustness
+        return robustness.main(rest[1:])
     ap = _Parser(prog="pss-check", description="Check a PSS spec: overlaps, reachability, properties.",
                  epilog=exit_codes_epilog("1 a property is refuted or an expect: is not met",
                                           "3 no error, but some verdict is unknown")
                  + " Subcommand: 'pss-check diff OLD.yaml NEW.yaml' decides whether two specs give the same "
                  "commands on every input sequence, else prints the shortest distinguishing one "
-                 "(see 'pss-check diff --help').")
+                 "(see 'pss-check diff --help'). 'pss-check robustness [SPEC]' finds, per parameter with a "
+                 "declared range, the sub-range over which every verdict holds (see 'pss-check robustness --help').")
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
     ap.add_argument("--only", nargs="+", choices=ANALYSES, metavar="ANALYSIS",
