@@ -165,6 +165,25 @@ def _scalar(node: yaml.ScalarNode, file: str, text: str) -> Any:
         ) from None
 
 
+def _yaml_diagnostic(exc: yaml.MarkedYAMLError, file: str) -> Diagnostic:
+    """Where the mistake is. For an unclosed flow collection (``{``/``[`` without its closing
+    bracket) PyYAML notices only where the text stops fitting — possibly many lines later — so
+    the diagnostic points at the opening bracket (the context mark), with a hint naming the line
+    where the parser gave up; other errors point at the problem mark."""
+    pm, cm = exc.problem_mark, exc.context_mark
+    msg = " ".join(x for x in (exc.context, exc.problem) if x) or "malformed YAML"
+    if cm is not None and pm is not None and "flow" in (exc.context or "") and pm.line > cm.line:
+        opener = {"mapping": "{", "sequence": "["}.get((exc.context or "").split()[-1], "bracket")
+        closer = {"{": "}", "[": "]"}.get(opener, "bracket")
+        return Diagnostic(file, cm.line + 1, cm.column + 1, "yaml",
+                          f"this '{opener}' is not closed: {msg}",
+                          hint=f"add the missing '{closer}' on this line; the parser stopped at line {pm.line + 1}, "
+                          f"column {pm.column + 1}")
+    m = pm or cm
+    line, col = (m.line + 1, m.column + 1) if m is not None else (1, 1)
+    return Diagnostic(file, line, col, "yaml", msg)
+
+
 def parse_yaml(text: str, file: str) -> YNode:
     """Parse spec text safely. Raises only :class:`SpecError` subclasses."""
     if len(text.encode("utf-8", "surrogatepass")) > MAX_FILE_BYTES:
@@ -173,10 +192,7 @@ def parse_yaml(text: str, file: str) -> YNode:
         _depth_check(text, file)
         root = yaml.compose(text, Loader=_Loader)
     except yaml.MarkedYAMLError as exc:
-        m = exc.problem_mark or exc.context_mark
-        line, col = (m.line + 1, m.column + 1) if m is not None else (1, 1)
-        msg = " ".join(x for x in (exc.context, exc.problem) if x) or "malformed YAML"
-        raise SpecSyntaxError([Diagnostic(file, line, col, "yaml", msg)], text) from None
+        raise SpecSyntaxError([_yaml_diagnostic(exc, file)], text) from None
     except yaml.YAMLError as exc:
         raise SpecSyntaxError(
             [Diagnostic(file, 1, 1, "yaml", str(exc).splitlines()[0] if str(exc) else "malformed YAML")], text

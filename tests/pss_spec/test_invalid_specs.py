@@ -31,8 +31,16 @@ CASES = [
         "  T_hold: {value: 3, unit: ticks, description: hold}",
         "  T_hold: {value: 3, unit: ticks, description: hold",
         "yaml",
-        "eps:",
-        "",
+        "  T_hold:",  # where the '{' opens (issue 8 §5), not the line where the parser gave up
+        "this '{' is not closed",
+    ),
+    (
+        "yaml-unclosed-sequence-far",
+        "commands: [throttle, brake, reverse]",
+        "commands: [throttle, brake, reverse\n# a comment\n\n# more\n",
+        "yaml",
+        "commands:",
+        "add the missing ']'",
     ),
     ("yaml-bad-indent", "  z2: {title: Limit}", "   z2: {title: Limit}\n  - bad", "yaml", "   z2:", ""),
     ("yaml-tab", "  x: {type: real", "\tx: {type: real", "yaml", "\tx:", ""),
