@@ -63,6 +63,16 @@ def parse_assignments(items: list[str]) -> dict[str, str]:
 @cli_main("pss-check")
 def main(argv: list[str] | None = None) -> int:
     rest = sys.argv[1:] if argv is None else argv
+    # one entry point: pss-check [check] SPEC | diff | robustness | export | show (a spec file
+    # named like a subcommand is written ./check)
+    if rest and rest[0] == "check":
+        rest = rest[1:]
+    if rest and rest[0] == "export":  # = pss-check-export (kept as an alias)
+        from . import export_cli
+        return export_cli.main(rest[1:])
+    if rest and rest[0] == "show":  # = pss-spec: validate a spec and print its model
+        from pss_spec import cli as spec_cli
+        return spec_cli.main(rest[1:])
     if rest and rest[0] == "diff":  # the subcommand: pss-check diff OLD.yaml NEW.yaml (pss_check.diff)
         from . import diff
         return diff.main(rest[1:])
@@ -75,7 +85,9 @@ def main(argv: list[str] | None = None) -> int:
                  + " Subcommand: 'pss-check diff OLD.yaml NEW.yaml' decides whether two specs give the same "
                  "commands on every input sequence, else prints the shortest distinguishing one "
                  "(see 'pss-check diff --help'). 'pss-check robustness [SPEC]' finds, per parameter with a "
-                 "declared range, the sub-range over which every verdict holds (see 'pss-check robustness --help').")
+                 "declared range, the sub-range over which every verdict holds (see 'pss-check robustness --help'). "
+                 "'pss-check export SPEC --to promela|uppaal|dot|mermaid' is pss-check-export; 'pss-check show "
+                 "SPEC' is pss-spec; 'pss-check check SPEC' is the default.")
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--format", choices=("text", "json", "sarif", "junit"), default="text")
     ap.add_argument("--only", nargs="+", choices=ANALYSES, metavar="ANALYSIS",
@@ -105,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--write-baseline", type=Path, metavar="FILE",
                     help="write this run's findings and counterexample fingerprints as the baseline FILE")
     ap.add_argument("--no-baseline", action="store_true", help="ignore the sibling baseline file")
-    args = ap.parse_args(argv)
+    args = ap.parse_args(rest)
     try:
         values = parse_assignments(args.set_params)
     except ValueError as exc:

@@ -278,3 +278,16 @@ def test_text_ends_with_a_verdict_table_and_hides_features_unless_verbose(tiny, 
     assert out[-2].startswith("findings: ") and "1 overlap" in out[-2]
     assert not any(ln.strip().startswith("feature: ") for ln in out)
     assert any(ln.strip().startswith("feature: ") for ln in text(tiny_result, verbose=True).splitlines())
+
+
+def test_one_entry_point_with_subcommands(capsys):
+    """Issue 8 §4: pss-check [check] | diff | robustness | export | show."""
+    from pathlib import Path
+
+    golden = Path(__file__).with_name("golden") / "pss.dot"
+    assert main(["check", str(TINY)]) == main([str(TINY)]) == 1
+    capsys.readouterr()
+    assert main(["export", "--to", "dot"]) == 0  # the packaged spec by default
+    assert capsys.readouterr().out == golden.read_text()
+    assert main(["show", str(TINY)]) == 0
+    assert capsys.readouterr().out.startswith("tiny 0.1")
