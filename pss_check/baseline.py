@@ -199,8 +199,7 @@ class Comparison:
     new: list[Entry] = field(default_factory=list)
     changed: list[tuple[Entry, Entry]] = field(default_factory=list)  # (baseline, now)
     fixed: list[Entry] = field(default_factory=list)
-    improved: list[tuple[Entry, Entry]] = field(default_factory=list)  # same defect, longer counterexample
-    unpinned: list[Entry] = field(default_factory=list)  # accepted by expect:, absent from the baseline
+    improved: list[tuple[Entry, Entry]] = field(default_factory=list)  # same defect, milder evidence
 
     @property
     def regressions(self) -> int:
@@ -267,9 +266,8 @@ def compare(result: Result, base: dict[str, Entry], path: str) -> Comparison:
 
 def expected_but_unpinned(result: Result) -> list[Entry]:
     """Defects accepted only by ``expect:`` (no baseline to pin their evidence)."""
-    return [e for e in entries(result) if e.defect and e.key.startswith("property:")
-            and any(v.prop.expect and f"property:{v.prop.id}" == e.key and not v.failed_expectation
-                    for v in result.verdicts)]
+    accepted = {f"property:{v.prop.id}" for v in result.verdicts if v.prop.expect and not v.failed_expectation}
+    return [e for e in entries(result) if e.defect and e.key in accepted]
 
 
 def findings(c: Comparison, loc: Any) -> list[Finding]:

@@ -27,10 +27,10 @@ def text(r: Result, timings: bool = False, verbose: bool = False) -> str:
     out = []
     for f in r.findings:
         out.append(f"{_short(f.loc.file)}:{f.loc.line}:{f.loc.col}: {f.severity}[{f.code}]: {f.message}")
-        details = [d for d in f.details if d and (verbose or not d.startswith("feature: "))]
-        out += [f"    {d}" for d in details]
-        if not verbose and any(d.startswith("feature: ") for d in f.details):
-            out.append(f"    ({sum(d.startswith('feature: ') for d in f.details)} feature expressions: --verbose)")
+        n_features = sum(d.startswith("feature: ") for d in f.details)
+        out += [f"    {d}" for d in f.details if d and (verbose or not d.startswith("feature: "))]
+        if n_features and not verbose:
+            out.append(f"    ({n_features} feature expressions: --verbose)")
     out += verdict_table(r)
     n_err = sum(f.severity == "error" for f in r.findings)
     n_warn = sum(f.severity == "warning" for f in r.findings)
