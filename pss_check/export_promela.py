@@ -67,11 +67,30 @@ from pss_spec.expr import (
     walk,
 )
 from pss_spec.interp import safe_div
-from pss_spec.model import Apply, Assign, If, Property, Spec, Stmt, StmtVisitor
+from pss_spec.model import Apply, Assign, If, Spec, Stmt, StmtVisitor
 from pss_spec.quoting import c_comment
 
 from .abstract import Abstraction, abstract
 from .explore import saturation_caps
+from .export_common import (
+    ExportError,
+    PropertyTerm,
+    atom_key,
+    atom_order,
+    c_ident,
+    channel_legend,
+    class_inputs,
+    follow_condition,
+    main_run,
+    mode_legend,
+    num,
+    prepared_model,
+    property_terms,
+    provenance,
+    shadow_runs,
+    state_decls,
+    store_state,
+)
 from .show import show
 from .vec import VecEval
 
@@ -83,10 +102,6 @@ __all__ = [
     "export_promela",
     "property_exprs",
 ]
-
-
-class ExportError(Exception):
-    """A construct that cannot appear in the finite model after abstraction."""
 
 
 # A numeric value during export is a list of mutually exclusive cases (guard, leaf):
@@ -549,8 +564,43 @@ class StmtWriter(StmtVisitor[None]):
     def assign(self, target: str, value: str, boolean: bool = False) -> None:  # pragma: no cover
         raise NotImplementedError
 
+    def if_open(self, c: str) -> list[str]:  # pragma: no cover - overridden
+        """The lines that open a branch taken where ``c`` holds."""
+        raise NotImplementedError
+
+    #: the line between a branch and the rest of the chain, the line that ends the chain, and the
+    #: statement of a branch that would be empty (None: an empty branch is allowed)
+    if_else = ""
+    if_end = ""
+    if_empty: str | None = None
+
     def if_chain(self, branches: list[tuple[str, Callable[[], None]]], orelse: Callable[[], None]) -> None:
-        raise NotImplementedError  # pragma: no cover - overridden
+        """The first branch whose condition holds, else ``orelse``: constant conditions are
+        decided here, the others nest as if/else in the backend's syntax."""
+        if not branches:
+            orelse()
+            return
+        (c, run), rest = branches[0], branches[1:]
+        if c == TRUE:
+            run()
+            return
+        if c == FALSE:
+            self.if_chain(rest, orelse)
+            return
+        for line in self.if_open(c):
+            self.out(line)
+        self._branch(run)
+        self.out(self.if_else)
+        self._branch(lambda: self.if_chain(rest, orelse))
+        self.out(self.if_end)
+
+    def _branch(self, run: Callable[[], None]) -> None:
+        self.depth += 1
+        n0 = len(self.lines)
+        run()
+        if self.if_empty is not None and len(self.lines) == n0:
+            self.out(self.if_empty)
+        self.depth -= 1
 
     def out(self, s: str) -> None:
         self.lines.append(self.indent * self.depth + s)
@@ -636,41 +686,18 @@ def _merge_idx(cs: list[tuple[str, int]], vis: CaseVisitor) -> list[tuple[str, i
 
 
 class PromelaStmts(StmtWriter):
+    if_else, if_end, if_empty = ":: else ->", "fi;", "skip;"
+
     def assign(self, target: str, value: str, boolean: bool = False) -> None:
         self.out(f"{target} = {value};")
 
-    def if_chain(self, branches: list[tuple[str, Callable[[], None]]], orelse: Callable[[], None]) -> None:
-        if not branches:
-            orelse()
-            return
-        (c, run), rest = branches[0], branches[1:]
-        if c == TRUE:
-            run()
-            return
-        if c == FALSE:
-            self.if_chain(rest, orelse)
-            return
-        self.out("if")
-        self.out(f":: {c} ->")
-        self.depth += 1
-        n0 = len(self.lines)
-        run()
-        if len(self.lines) == n0:
-            self.out("skip;")
-        self.depth -= 1
-        self.out(":: else ->")
-        self.depth += 1
-        n0 = len(self.lines)
-        self.if_chain(rest, orelse)
-        if len(self.lines) == n0:
-            self.out("skip;")
-        self.depth -= 1
-        self.out("fi;")
+    def if_open(self, c: str) -> list[str]:
+        return ["if", f":: {c} ->"]
 
 
 # ---- the model -----------------------------------------------------------------------------
-def _pid(s: str) -> str:
-    return "".join(ch if ch.isalnum() else "_" for ch in s)
+def _same(s: str) -> str:
+    return s  # Promela keeps the spec's variable names
 
 
 def _ptype(lo: int, hi: int) -> str:
@@ -681,65 +708,76 @@ def _ptype(lo: int, hi: int) -> str:
     return "int"
 
 
-def _num(x: Any) -> str:
-    if isinstance(x, bool):
-        return "true" if x else "false"
-    if isinstance(x, float):
-        return repr(x)
-    return str(x)
+@dataclass
+class _ClassBits:
+    """The input class as bit masks of its atomic predicates (one ``int`` per 31 of them, a last
+    bit ``fsafe`` for an invalid representative), decoded inside the ``d_step`` (SPIN limits the
+    length of a ``d_step`` and of an inline)."""
+
+    m: TickModel
+    values: dict[str, np.ndarray]
+    bitnames: list[str]
+
+    @property
+    def masks(self) -> list[str]:
+        return [f"cls{i}" for i in range(max(1, -(-len(self.bitnames) // 31)))]
+
+    def of(self, k: int) -> list[int]:
+        """The masks of class ``k``."""
+        out = [0] * len(self.masks)
+        for j, a in enumerate(self.bitnames):
+            bit = (k in self.m.failsafe_classes) if a == "fsafe" else bool(self.values[a][k])
+            if bit:
+                out[j // 31] |= 1 << (j % 31)
+        return out
+
+    def decode(self) -> list[str]:
+        masks = self.masks
+        return [f"    {a} = ({masks[j // 31]} >> {j % 31}) & 1;" for j, a in enumerate(self.bitnames)]
 
 
 def export_promela(spec: Spec, model: TickModel | None = None) -> str:
     """The Promela model of ``spec`` (deterministic text; see the module docstring)."""
-    m = model if model is not None else build_model(spec)
-    K = m.n_classes
-    if K == 0:
-        raise ExportError("the abstraction has no input class")
-    caps = m.caps
+    m = prepared_model(spec, model)
     down = m.countdown_counters()
 
-    def vis(prefix: str) -> PromelaExpr:
-        return PromelaExpr(m, lambda n: prefix + n, lambda n: "v_" + n, lambda c: "ch_" + _pid(c))
+    def writer(prefix: str) -> PromelaStmts:
+        return PromelaStmts(PromelaExpr(m, lambda n: prefix + n, lambda n: "v_" + n, lambda c: "ch_" + c_ident(c)))
 
     # 1. shadow runs (from cap + 1), 2. the main run, 3. properties — rendered first so that
     # the atoms and channel tables are complete before the declarations are written.
-    shadow: list[str] = []
-    for c in down:
-        w = PromelaStmts(vis("s_"))
-        w.depth = 2
-        w.out(f"if :: v_{c} == {caps[c]} ->")
-        w.depth += 1
-        for v in spec.variables:
-            w.assign(f"s_{v.name}", f"v_{v.name}")
-        w.assign(f"s_{c}", str(caps[c] + 1))
-        w.tick()
-        w.assign(f"p2_{c}", f"s_{c}")
-        w.depth -= 1
-        w.out(":: else -> skip")
-        w.out("fi;")
-        shadow += w.lines
-    main = PromelaStmts(vis("w_"))
-    main.depth = 2
-    for v in spec.variables:
-        main.assign(f"w_{v.name}", f"v_{v.name}")
-    main.tick()
-    pv = vis("w_")
-    prop_lines: list[str] = []
-    monitors: list[tuple[Property, str]] = []
-    for p in spec.properties:
-        e = pv.bool_of(p.expr)
-        pid = _pid(p.id)
-        if p.kind == "invariant":
-            prop_lines += ["#ifndef NO_INVARIANTS", f"    assert({e}); /* invariant {p.id} */", "#endif"]
-        elif p.kind == "reachable":
-            prop_lines += [f"#ifdef REACH_{pid}", f"    assert(!{e}); /* reachable {p.id}: a violation is a witness */",
-                           "#endif"]
-        elif p.kind == "response":
+    shadow = shadow_runs(m, down, writer, _same, 2, lambda x, cap: f"if :: v_{x} == {cap} ->",
+                         (":: else -> skip", "fi;"))
+    main = main_run(m, writer, _same, 2)
+    terms = property_terms(spec, main.vis)
+    values = m.atom_values()
+    anames = atom_order(values)
+    bits = _ClassBits(m, values, list(anames) + (["fsafe"] if m.failsafe_classes else []))
+    tick = [*shadow, *main.lines, *_follow_flags(m, down), *_property_lines(terms),
+            *store_state(spec, m.caps, _same, "    ", lambda x, cap: f"(w_{x} > {cap} -> {cap} : w_{x})")]
+    return "\n".join([*_header(spec, m, anames), *_declarations(m, down, anames, bits, terms),
+                      *_proctype(m, down, bits, tick)]) + "\n"
+
+
+def _follow_flags(m: TickModel, down: list[str]) -> list[str]:
+    return [f"    hf_{c} = ({follow_condition(c, m.caps[c])});" for c in down]
+
+
+def _property_lines(terms: list[PropertyTerm]) -> list[str]:
+    """Invariants as asserts, reachable properties as ``assert(!expr)`` (a violation is a witness),
+    responses as a monitor ``pend_<id>`` of the oldest pending obligation (each under its macro)."""
+    out: list[str] = []
+    for t in terms:
+        p, e, pid = t.prop, t.expr, c_ident(t.prop.id)
+        if t.kind == "invariant":
+            out += ["#ifndef NO_INVARIANTS", f"    assert({e}); /* invariant {p.id} */", "#endif"]
+        elif t.kind == "reachable":
+            out += [f"#ifdef REACH_{pid}", f"    assert(!{e}); /* reachable {p.id}: a violation is a witness */",
+                    "#endif"]
+        else:
             assert p.trigger is not None
-            trig = pv.bool_of(p.trigger)
-            n = p.within
-            monitors.append((p, pid))
-            prop_lines += [
+            trig, n = t.trigger, p.within
+            out += [
                 f"#ifdef RESPONSE_{pid}",
                 f"    /* response {p.id}: {show(p.trigger)} => within {n} ticks {show(p.expr)} */",
                 f"    if :: pend_{pid} > 0 && {e} -> pend_{pid} = 0",
@@ -747,124 +785,78 @@ def export_promela(spec: Spec, model: TickModel | None = None) -> str:
                 "    :: else -> skip fi;",
                 f"    if :: pend_{pid} == 0 && {trig} && !{e} -> assert({n} > 0); pend_{pid} = {n}",
                 "    :: else -> skip fi;", "#endif"]
-        else:  # pragma: no cover - the loader rejects other kinds
-            raise ExportError(f"{p.loc}: property kind {p.kind!r}")
-    values = m.atom_values()
-    anames = sorted(values, key=lambda s: int(s[1:]))
-    # the class is chosen as bit masks of its atomic predicates (one assignment per 31 atoms),
-    # decoded inside the d_step (SPIN limits the length of a d_step and of an inline)
-    bitnames = list(anames) + (["fsafe"] if m.failsafe_classes else [])
-    n_masks = max(1, -(-len(bitnames) // 31))
-    masks = [f"cls{i}" for i in range(n_masks)]
+    return out
 
-    def mask_of(k: int) -> list[int]:
-        out = [0] * n_masks
-        for j, a in enumerate(bitnames):
-            bit = (k in m.failsafe_classes) if a == "fsafe" else bool(values[a][k])
-            if bit:
-                out[j // 31] |= 1 << (j % 31)
-        return out
 
-    decode = [f"    {a} = ({masks[j // 31]} >> {j % 31}) & 1;" for j, a in enumerate(bitnames)]
+def _header(spec: Spec, m: TickModel, anames: list[str]) -> list[str]:
+    return [
+        "/* " + c_comment(provenance(spec, "Promela")),
+        " * generated by pss_check.export_promela with pss-check's input abstraction. Do not edit.",
+        f" * {m.n_classes} input classes over {len(anames)} atomic predicates; "
+        f"{len(spec.variables)} state variables.",
+        " * Verify: spin -o2 -a FILE && gcc -O2 -DSAFETY -DNOREDUCE -o pan pan.c && ./pan -m10000000",
+        " * States stored = reachable discrete states; transitions = pss-check's transitions + 1. */",
+        "",
+    ]
 
-    L: list[str] = []
-    head = f"Promela model of the PSS spec '{spec.name}' {spec.version} (sha256 {spec.sha256[:16]}),"
-    L.append("/* " + c_comment(head))
-    L.append(" * generated by pss_check.export_promela with pss-check's input abstraction. Do not edit.")
-    L.append(f" * {K} input classes over {len(anames)} atomic predicates; "
-             f"{len(spec.variables)} state variables.")
-    L.append(" * Verify: spin -o2 -a FILE && gcc -O2 -DSAFETY -DNOREDUCE -o pan pan.c && ./pan -m10000000")
-    L.append(" * States stored = reachable discrete states; transitions = pss-check's transitions + 1. */")
-    L.append("")
-    L.append("/* atomic predicates (hidden: decoded from the class inside the tick) */")
-    for a in anames:
-        key = next(k for k, n in m.atom_names.items() if n == a)
-        L.append(f"hidden byte {a}; /* {key} */")
-    L.append("")
-    L.append("/* discrete state (stored) */")
-    for v in spec.variables:
-        if v.type == BOOL:
-            L.append(f"bit v_{v.name} = {int(bool(v.init))}; /* flag */")
-        elif v.kind == "value":
-            dom = m.domains[v.name]
-            L.append(f"{_ptype(0, len(dom) - 1)} v_{v.name} = 0; /* value: index into "
-                     f"[{', '.join(_num(x) for x in dom)}] */")
-        elif v.name in caps:
-            L.append(f"{_ptype(0, caps[v.name])} v_{v.name} = {min(int(v.init), caps[v.name])}; "
-                     f"/* counter, saturated: {caps[v.name]} means >= {caps[v.name]} */")
-        else:
-            L.append(f"int v_{v.name} = {int(v.init)}; /* counter (not saturated) */")
-    for _p, pid in monitors:
-        L.append("#ifdef RESPONSE_" + pid)
-        L.append(f"byte pend_{pid} = 0; /* monitor: ticks left for the oldest pending obligation */")
-        L.append("#endif")
-    L.append("")
-    L.append("/* read across steps of the atomic tick, reset to 0 before it ends */")
-    for c0 in masks:
-        L.append(f"int {c0} = 0; /* the input class: bit j = atomic predicate j */")
-    for c in down:
-        L.append(f"bit hf_{c} = 0; /* {c} came down from its cap: every value up to it follows */")
-    L.append("")
-    L.append("/* auxiliaries of the tick (hidden: not in the state vector) */")
+
+def _declarations(m: TickModel, down: list[str], anames: list[str], bits: _ClassBits,
+                  terms: list[PropertyTerm]) -> list[str]:
+    """Globals: the hidden atoms, the stored state and monitors, what is read across the steps of
+    the atomic tick, the hidden auxiliaries of the tick, and the classes' representatives."""
+    spec = m.spec
+    L = ["/* atomic predicates (hidden: decoded from the class inside the tick) */"]
+    L += [f"hidden byte {a}; /* {atom_key(m, a)} */" for a in anames]
+    L += ["", "/* discrete state (stored) */"]
+    for d in state_decls(m):
+        ty = "bit" if d.kind == "flag" else ("int" if d.hi is None else _ptype(d.lo, d.hi))
+        L.append(f"{ty} v_{d.var.name} = {d.init}; /* {d.legend(num)} */")
+    for t in terms:
+        if t.kind == "response":
+            pid = c_ident(t.prop.id)
+            L += ["#ifdef RESPONSE_" + pid,
+                  f"byte pend_{pid} = 0; /* monitor: ticks left for the oldest pending obligation */", "#endif"]
+    L += ["", "/* read across steps of the atomic tick, reset to 0 before it ends */"]
+    L += [f"int {c0} = 0; /* the input class: bit j = atomic predicate j */" for c0 in bits.masks]
+    L += [f"bit hf_{c} = 0; /* {c} came down from its cap: every value up to it follows */" for c in down]
+    L += ["", "/* auxiliaries of the tick (hidden: not in the state vector) */"]
     for c in spec.commands:
         if spec.input_by_name[c].type == BOOL:
-            L.append(f"hidden byte ch_{_pid(c)}; /* working command {c} */")
+            L.append(f"hidden byte ch_{c_ident(c)}; /* working command {c} */")
         else:
-            tbl = m.tables[c]
-            desc = ", ".join("nominal" if j == 0 else (_num(x[1]) if x[0] == "k" else show(x[1]))
-                             for j, x in enumerate(tbl))
-            L.append(f"hidden byte ch_{_pid(c)}; /* working command {c}: index into [{desc}] */")
-    L.append("hidden byte mode; /* " + ", ".join(f"{i}={n}" for i, n in enumerate(spec.modes)) + " */")
-    for v in spec.variables:
-        L.append(f"hidden int w_{v.name};")
+            L.append(f"hidden byte ch_{c_ident(c)}; /* working command {c}: index into "
+                     f"[{channel_legend(m, c, num)}] */")
+    L.append("hidden byte mode; /* " + mode_legend(spec) + " */")
+    L += [f"hidden int w_{v.name};" for v in spec.variables]
     if down:
-        for v in spec.variables:
-            L.append(f"hidden int s_{v.name};")
-        for c in down:
-            L.append(f"hidden int p2_{c};")
+        L += [f"hidden int s_{v.name};" for v in spec.variables]
+        L += [f"hidden int p2_{c};" for c in down]
     if m.failsafe_classes:
         L.append("hidden byte fsafe; /* the class's representative is invalid: fail-safe, state held */")
+    L += ["", "/* input classes: representative inputs */"]
+    L += [f"/* class {cl.index}: " + class_inputs(cl) + " */" for cl in m.ab.classes]
     L.append("")
-    L.append("/* input classes: representative inputs */")
-    for cl in m.ab.classes:
-        L.append(f"/* class {cl.index}: " + ", ".join(f"{k}={_num(v)}" for k, v in cl.inputs.items()) + " */")
-    L.append("")
-    L.append("active proctype shield() {")
-    L.append("  do")
-    L.append("  :: atomic {")
-    L.append("    if")
-    for k in range(K):
-        L.append("    :: " + "; ".join(f"{c0} = {v}" for c0, v in zip(masks, mask_of(k), strict=True))
+    return L
+
+
+def _proctype(m: TickModel, down: list[str], bits: _ClassBits, tick: list[str]) -> list[str]:
+    """The process: choose a class, run the tick in a ``d_step``, then the saturation follow-up."""
+    masks = bits.masks
+    L = ["active proctype shield() {", "  do", "  :: atomic {", "    if"]
+    for k in range(m.n_classes):
+        L.append("    :: " + "; ".join(f"{c0} = {v}" for c0, v in zip(masks, bits.of(k), strict=True))
                  + f" /* class {k} */")
-    L.append("    fi;")
-    L.append("    d_step {")
-    L += decode
+    L += ["    fi;", "    d_step {", *bits.decode()]
     if m.failsafe_classes:
         L.append("    if :: fsafe -> skip :: else ->")
-    L += shadow
-    L += main.lines
-    for c in down:
-        L.append(f"    hf_{c} = (v_{c} == {caps[c]} && p2_{c} == w_{c} + 1 && w_{c} < {caps[c]});")
-    L += prop_lines
-    for v in spec.variables:
-        if v.name in caps:
-            L.append(f"    v_{v.name} = (w_{v.name} > {caps[v.name]} -> {caps[v.name]} : w_{v.name});")
-        else:
-            L.append(f"    v_{v.name} = w_{v.name};")
+    L += tick
     if m.failsafe_classes:
         L.append("    fi;")
-    L.append("    " + "; ".join(f"{c0} = 0" for c0 in masks))
-    L.append("    };")
+    L += ["    " + "; ".join(f"{c0} = 0" for c0 in masks), "    };"]
     if down:
-        L.append("    /* saturation: from 'cap or more' a count-down reaches every value up to cap */")
-        L.append("    if")
-        L.append("    :: true")
-        for c in down:
-            for val in range(1, caps[c] + 1):
-                L.append(f"    :: hf_{c} && v_{c} < {val} -> v_{c} = {val}")
-        L.append("    fi;")
-        L.append("    " + "; ".join(f"hf_{c} = 0" for c in down))
-    L.append("  }")
-    L.append("  od")
-    L.append("}")
-    return "\n".join(L) + "\n"
+        L += ["    /* saturation: from 'cap or more' a count-down reaches every value up to cap */", "    if",
+              "    :: true"]
+        L += [f"    :: hf_{c} && v_{c} < {val} -> v_{c} = {val}" for c in down for val in range(1, m.caps[c] + 1)]
+        L += ["    fi;", "    " + "; ".join(f"hf_{c} = 0" for c in down)]
+    L += ["  }", "  od", "}"]
+    return L

@@ -35,22 +35,34 @@ attribute value through ``tchecker_attr``.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from pss_spec.expr import BOOL
 from pss_spec.model import Spec
 from pss_spec.quoting import tchecker_attr, tchecker_comment, tchecker_id
 
-from .export_promela import (
-    FALSE,
-    TRUE,
-    CaseVisitor,
+from .export_common import (
     ExportError,
-    StmtWriter,
-    TickModel,
-    build_model,
+    PropertyTerm,
+    atom_key,
+    atom_order,
+    channel_legend,
+    class_inputs,
+    follow_condition,
+    main_run,
+    mode_legend,
+    num,
+    prepared_model,
+    property_terms,
+    provenance,
+    shadow_runs,
+    state_decls,
+    store_state,
 )
+from .export_promela import FALSE, TRUE, CaseVisitor, StmtWriter, TickModel
 from .show import show
 
 __all__ = ["TCheckerExpr", "export_tchecker"]
@@ -122,250 +134,211 @@ class TCheckerStmts(StmtWriter):
     """Statements of the rules edge: ``;``-terminated, ``if C then ... else ... end``."""
 
     vis: TCheckerExpr
+    if_else, if_end, if_empty = "else", "end;", "nop;"
 
     def assign(self, target: str, value: str, boolean: bool = False) -> None:
         self.out(f"{target} = {value};")
 
-    def if_chain(self, branches: list[tuple[str, Callable[[], None]]], orelse: Callable[[], None]) -> None:
-        if not branches:
-            orelse()
-            return
-        (c, run), rest = branches[0], branches[1:]
-        if c == TRUE:
-            run()
-            return
-        if c == FALSE:
-            self.if_chain(rest, orelse)
-            return
-        self.out(f"if {self.vis.cond(c)} then")
-        self.depth += 1
-        n0 = len(self.lines)
-        run()
-        if len(self.lines) == n0:
-            self.out("nop;")
-        self.depth -= 1
-        self.out("else")
-        self.depth += 1
-        n0 = len(self.lines)
-        self.if_chain(rest, orelse)
-        if len(self.lines) == n0:
-            self.out("nop;")
-        self.depth -= 1
-        self.out("end;")
+    def if_open(self, c: str) -> list[str]:
+        return [f"if {self.vis.cond(c)} then"]
 
 
-def _num(x: Any) -> str:
-    if isinstance(x, bool):
-        return "true" if x else "false"
-    return repr(x) if isinstance(x, float) else str(x)
+@dataclass
+class _Properties:
+    """The property part of the rules edge and what it declares."""
+
+    body: list[str] = field(default_factory=list)
+    flags: list[tuple[str, str, int, str]] = field(default_factory=list)  # (name, kind, value between ticks, note)
+    monitors: list[tuple[str, int, str]] = field(default_factory=list)  # (name, upper bound, note)
+    checks: list[tuple[str, str, str]] = field(default_factory=list)  # (sink location, event, flag guard)
+
+
+def _properties(terms: list[PropertyTerm], vis: TCheckerExpr) -> _Properties:
+    """Per property a 0/1 flag (``ok_<id>``: still holds, ``hit_<id>``: holds in this tick), a
+    monitor ``pend_<id>`` per response, and the guard of its edge to ``fail_<id>``/``reach_<id>``."""
+    out = _Properties()
+    for t in terms:
+        p, e, i = t.prop, t.expr, tchecker_id(t.prop.id)
+        if t.kind == "invariant":
+            out.flags.append((f"ok_{i}", "ok", 1, f"invariant {p.id}: {p.description}"))
+            out.body.append(f"  ok_{i} = {e};")
+            out.checks.append((f"fail_{i}", "violate", f"ok_{i} == 0"))
+        elif t.kind == "reachable":
+            out.flags.append((f"hit_{i}", "hit", 0, f"reachable {p.id}: {p.description}"))
+            out.body.append(f"  hit_{i} = {e};")
+            out.checks.append((f"reach_{i}", "witness", f"hit_{i} == 1"))
+        else:
+            assert p.trigger is not None
+            n = p.within
+            out.monitors.append((f"pend_{i}", max(n, 1), f"response {p.id}: ticks left for the oldest obligation"))
+            out.flags.append((f"ok_{i}", "ok", 1, f"response {p.id}: {show(p.trigger)} => within {n} ticks "
+                                                  f"{show(p.expr)}"))
+            out.body += _response_monitor(i, n, vis.cond(e), vis.cond(t.trigger), e)
+            out.checks.append((f"fail_{i}", "violate", f"ok_{i} == 0"))
+    return out
+
+
+def _response_monitor(i: str, n: int, ec: str, tc: str, e: str) -> list[str]:
+    """The monitor of the oldest pending obligation: discharged where ``ec`` holds, else counted
+    down (``ok_<i> = 0`` at its end); a new obligation where ``tc`` holds and ``e`` does not."""
+    return [f"  if pend_{i} > 0 && {ec} then",
+            f"    pend_{i} = 0;",
+            "  else",
+            f"    if pend_{i} > 0 then",
+            f"      if pend_{i} <= 1 then ok_{i} = 0; end;",
+            f"      pend_{i} = (if pend_{i} > 1 then pend_{i} - 1 else 0);",
+            "    end;",
+            "  end;",
+            f"  if pend_{i} == 0 && {tc} && {e} == 0 then",
+            f"    {f'pend_{i} = {n};' if n > 0 else f'ok_{i} = 0;'}",
+            "  end;"]
+
+
+def _comment(text: str) -> str:
+    return "# " + tchecker_comment(text)
 
 
 def export_tchecker(spec: Spec, model: TickModel | None = None) -> str:
     """The TChecker model of ``spec`` (deterministic text; see the module docstring)."""
-    m = model if model is not None else build_model(spec)
-    K = m.n_classes
-    if K == 0:
-        raise ExportError("the abstraction has no input class")
-    caps = m.caps
+    m = prepared_model(spec, model)
     down = m.countdown_counters()
     vid = {v.name: tchecker_id(v.name) for v in spec.variables}
     cid = {c: tchecker_id(c) for c in spec.commands}
-    pid = {p.id: tchecker_id(p.id) for p in spec.properties}
+    ident = vid.__getitem__
 
-    def vis(prefix: str) -> TCheckerExpr:
-        return TCheckerExpr(m, lambda n: prefix + vid[n], lambda n: "v_" + vid[n], lambda c: "ch_" + cid[c])
+    def writer(prefix: str) -> TCheckerStmts:
+        return TCheckerStmts(TCheckerExpr(m, lambda n: prefix + vid[n], lambda n: "v_" + vid[n],
+                                          lambda c: "ch_" + cid[c]))
 
     # the rules edge first: it completes the atomic predicates and the channel tables
-    body: list[str] = []
-    for c in down:
-        w = TCheckerStmts(vis("s_"))
-        w.depth = 1
-        w.out(f"if v_{vid[c]} == {caps[c]} then")
-        w.depth += 1
-        for v in spec.variables:
-            w.assign(f"s_{vid[v.name]}", f"v_{vid[v.name]}")
-        w.assign(f"s_{vid[c]}", str(caps[c] + 1))
-        w.tick()
-        w.assign(f"p2_{vid[c]}", f"s_{vid[c]}")
-        w.depth -= 1
-        w.out("end;")
-        body += w.lines
-    main = TCheckerStmts(vis("w_"))
-    main.depth = 1
-    for v in spec.variables:
-        main.assign(f"w_{vid[v.name]}", f"v_{vid[v.name]}")
-    main.tick()
+    body = shadow_runs(m, down, writer, ident, 1, lambda x, cap: f"if v_{x} == {cap} then", ("end;",))
+    main = main_run(m, writer, ident, 1)
     body += main.lines
-    for c in down:
-        x, cap = vid[c], caps[c]
-        body.append(f"  hf_{x} = (if v_{x} == {cap} && p2_{x} == w_{x} + 1 && w_{x} < {cap} then 1 else 0);")
-    pv = main.vis
-    flags: list[tuple[str, str, int, str]] = []  # (name, kind, value between ticks, comment)
-    monitors: list[tuple[str, int, str]] = []
-    checks: list[tuple[str, str, str]] = []  # (sink location, event, flag guard)
-    for p in spec.properties:
-        i = pid[p.id]
-        e = pv.bool_of(p.expr)
-        if p.kind == "invariant":
-            flags.append((f"ok_{i}", "ok", 1, f"invariant {p.id}: {p.description}"))
-            body.append(f"  ok_{i} = {e};")
-            checks.append((f"fail_{i}", "violate", f"ok_{i} == 0"))
-        elif p.kind == "reachable":
-            flags.append((f"hit_{i}", "hit", 0, f"reachable {p.id}: {p.description}"))
-            body.append(f"  hit_{i} = {e};")
-            checks.append((f"reach_{i}", "witness", f"hit_{i} == 1"))
-        elif p.kind == "response":
-            assert p.trigger is not None
-            trig = pv.bool_of(p.trigger)
-            n = p.within
-            monitors.append((f"pend_{i}", max(n, 1), f"response {p.id}: ticks left for the oldest obligation"))
-            flags.append((f"ok_{i}", "ok", 1, f"response {p.id}: {show(p.trigger)} => within {n} ticks "
-                                               f"{show(p.expr)}"))
-            ec, tc = pv.cond(e), pv.cond(trig)
-            body += [f"  if pend_{i} > 0 && {ec} then",
-                     f"    pend_{i} = 0;",
-                     "  else",
-                     f"    if pend_{i} > 0 then",
-                     f"      if pend_{i} <= 1 then ok_{i} = 0; end;",
-                     f"      pend_{i} = (if pend_{i} > 1 then pend_{i} - 1 else 0);",
-                     "    end;",
-                     "  end;",
-                     f"  if pend_{i} == 0 && {tc} && {e} == 0 then",
-                     f"    {f'pend_{i} = {n};' if n > 0 else f'ok_{i} = 0;'}",
-                     "  end;"]
-            checks.append((f"fail_{i}", "violate", f"ok_{i} == 0"))
-        else:  # pragma: no cover - the loader rejects other kinds
-            raise ExportError(f"{p.loc}: property kind {p.kind!r}")
-    for v in spec.variables:
-        x = vid[v.name]
-        if v.name in caps:
-            body.append(f"  v_{x} = (if w_{x} > {caps[v.name]} then {caps[v.name]} else w_{x});")
-        else:
-            body.append(f"  v_{x} = w_{x};")
+    body += [f"  hf_{vid[c]} = (if {follow_condition(vid[c], m.caps[c])} then 1 else 0);" for c in down]
+    props = _properties(property_terms(spec, main.vis), main.vis)
+    body += props.body
+    body += store_state(spec, m.caps, ident, "  ", lambda x, cap: f"(if w_{x} > {cap} then {cap} else w_{x})")
     values = m.atom_values()
-    anames = sorted(values, key=lambda s: int(s[1:]))
+    anames = atom_order(values)
     body += [f"  {a} = 0;" for a in anames]
+    local = _rules_locals(m, down, vid, cid)
+    _check_names(anames + [f"v_{vid[v.name]}" for v in spec.variables] + [f"hf_{vid[c]}" for c in down]
+                 + [f[0] for f in props.flags] + [mon[0] for mon in props.monitors] + local, props)
+    rules = "\n".join([*(f"  local {n} = 0;" for n in local), *body])
+    reset = "; ".join([f"hf_{vid[c]} = 0" for c in down] + [f"{f[0]} = {f[2]}" for f in props.flags])
+    return "\n".join([*_header(m, anames), *_declarations(m, down, vid, cid, anames, props),
+                      *_input_process(m, anames, values), *_shield_process(m, down, vid, props, rules, reset)]) + "\n"
 
-    # locals of the rules edge
+
+def _rules_locals(m: TickModel, down: list[str], vid: dict[str, str], cid: dict[str, str]) -> list[str]:
+    """The locals of the rules edge: working command, mode, working state, shadow state."""
+    spec = m.spec
     local = [f"ch_{cid[c]}" for c in spec.commands] + ["mode"] + [f"w_{vid[v.name]}" for v in spec.variables]
     if down:
         local += [f"s_{vid[v.name]}" for v in spec.variables] + [f"p2_{vid[c]}" for c in down]
-    glob = list(anames) + [f"v_{vid[v.name]}" for v in spec.variables] + [f"hf_{vid[c]}" for c in down] \
-        + [f[0] for f in flags] + [mon[0] for mon in monitors]
-    names = glob + local
+    return local
+
+
+def _check_names(names: list[str], props: _Properties) -> None:
+    """ExportError where two spec names, or two property ids, map to the same TChecker identifier."""
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise ExportError(f"two spec names map to the same TChecker identifier: {', '.join(dup)}")
-    sinks = [s for s, _e, _g in checks]
+    sinks = [s for s, _e, _g in props.checks]
     if len(set(sinks)) != len(sinks) or set(sinks) & set(LOCATIONS):
         raise ExportError("two property ids map to the same TChecker location name")
-    rules = "\n".join([*(f"  local {n} = 0;" for n in local), *body])
-    reset = "; ".join([f"hf_{vid[c]} = 0" for c in down] + [f"{f[0]} = {f[2]}" for f in flags])
 
-    L: list[str] = []
-    L.append("# " + tchecker_comment(f"TChecker model of the PSS spec '{spec.name}' {spec.version} "
-                                     f"(sha256 {spec.sha256[:16]}),"))
-    L.append("# generated by pss_check.export_tchecker with pss-check's input abstraction. Do not edit.")
-    L.append(f"# {K} input classes over {len(anames)} atomic predicates; {len(spec.variables)} state variables.")
-    L.append("# Check: tck-syntax -c FILE; tck-reach -a reach -l LABEL FILE (REACHABLE false for fail_<id>: the")
-    L.append("# property holds; REACHABLE true for reach_<id>: a witness exists). Configurations at location")
-    L.append("# 'tick' = reachable discrete states (with one monitor per response property).")
-    L.append("")
-    L.append(f"system:{tchecker_id(spec.name)}")
-    L.append("")
-    fs = set(m.failsafe_classes)
-    L.append("# events: tick = class choice + rules (synchronised); hold = an invalid class; settle and")
-    L.append("# saturate end a tick; violate and witness lead to the property locations")
-    for ev in EVENTS:
-        if ev != "hold" or fs:
-            L.append(f"event:{ev}")
-    L.append("")
-    L.append("# atomic predicates: 1 where they hold on the chosen class's representative, 0 between ticks")
+
+def _header(m: TickModel, anames: list[str]) -> list[str]:
+    spec = m.spec
+    L = [_comment(provenance(spec, "TChecker")),
+         "# generated by pss_check.export_tchecker with pss-check's input abstraction. Do not edit.",
+         f"# {m.n_classes} input classes over {len(anames)} atomic predicates; {len(spec.variables)} state variables.",
+         "# Check: tck-syntax -c FILE; tck-reach -a reach -l LABEL FILE (REACHABLE false for fail_<id>: the",
+         "# property holds; REACHABLE true for reach_<id>: a witness exists). Configurations at location",
+         "# 'tick' = reachable discrete states (with one monitor per response property).",
+         "", f"system:{tchecker_id(spec.name)}", "",
+         "# events: tick = class choice + rules (synchronised); hold = an invalid class; settle and",
+         "# saturate end a tick; violate and witness lead to the property locations"]
+    L += [f"event:{ev}" for ev in EVENTS if ev != "hold" or m.failsafe_classes]
+    return L
+
+
+def _declarations(m: TickModel, down: list[str], vid: dict[str, str], cid: dict[str, str], anames: list[str],
+                  props: _Properties) -> list[str]:
+    """The global variables (atoms, discrete state, monitors, follow-up and property flags), and a
+    legend of the rules edge's locals."""
+    spec = m.spec
+    L = ["", "# atomic predicates: 1 where they hold on the chosen class's representative, 0 between ticks"]
     for a in anames:
-        key = next(k for k, nm in m.atom_names.items() if nm == a)
-        L.append("# " + tchecker_comment(f"{a}: {key}"))
-        L.append(f"int:1:0:1:0:{a}")
-    L.append("")
-    L.append("# discrete state")
-    for v in spec.variables:
-        x = vid[v.name]
-        if v.type == BOOL:
-            L.append("# " + tchecker_comment(f"v_{x}: flag {v.name}"))
-            L.append(f"int:1:0:1:{int(bool(v.init))}:v_{x}")
-        elif v.kind == "value":
-            dom = m.domains[v.name]
-            vals = ", ".join(_num(d) for d in dom)
-            L.append("# " + tchecker_comment(f"v_{x}: value {v.name}, an index into [{vals}]"))
-            L.append(f"int:1:0:{len(dom) - 1}:0:v_{x}")
-        elif v.name in caps:
-            L.append("# " + tchecker_comment(f"v_{x}: counter {v.name}, saturated: {caps[v.name]} means "
-                                             f">= {caps[v.name]}"))
-            L.append(f"int:1:0:{caps[v.name]}:{min(int(v.init), caps[v.name])}:v_{x}")
-        else:
-            L.append("# " + tchecker_comment(f"v_{x}: counter {v.name} (not saturated)"))
-            L.append(f"int:1:{INT_MIN}:{INT_MAX}:{int(v.init)}:v_{x}")
-    for name, hi, note in monitors:
-        L.append("# " + tchecker_comment(f"{name}: {note}"))
-        L.append(f"int:1:0:{hi}:0:{name}")
-    L.append("")
-    L.append("# set by the rules, read at 'done', reset on the way back to 'tick'")
+        L += [_comment(f"{a}: {atom_key(m, a)}"), f"int:1:0:1:0:{a}"]
+    L += ["", "# discrete state"]
+    for d in state_decls(m):
+        x, name = vid[d.var.name], d.var.name
+        what = {"flag": f"flag {name}",
+                "value": f"value {name}, an index into [{', '.join(num(v) for v in d.domain)}]",
+                "saturated": f"counter {name}, saturated: {d.hi} means >= {d.hi}",
+                "counter": f"counter {name} (not saturated)"}[d.kind]
+        lo, hi = (INT_MIN, INT_MAX) if d.hi is None else (d.lo, d.hi)
+        L += [_comment(f"v_{x}: {what}"), f"int:1:{lo}:{hi}:{d.init}:v_{x}"]
+    for name, hi, note in props.monitors:
+        L += [_comment(f"{name}: {note}"), f"int:1:0:{hi}:0:{name}"]
+    L += ["", "# set by the rules, read at 'done', reset on the way back to 'tick'"]
     for c in down:
-        L.append("# " + tchecker_comment(f"hf_{vid[c]}: {c} came down from its cap: every value up to it follows"))
-        L.append(f"int:1:0:1:0:hf_{vid[c]}")
-    for name, _kind, init, note in flags:
-        L.append("# " + tchecker_comment(f"{name}: {note}"))
-        L.append(f"int:1:0:1:{init}:{name}")
-    L.append("")
-    L.append("# locals of the rules edge:")
+        L += [_comment(f"hf_{vid[c]}: {c} came down from its cap: every value up to it follows"),
+              f"int:1:0:1:0:hf_{vid[c]}"]
+    for name, _kind, init, note in props.flags:
+        L += [_comment(f"{name}: {note}"), f"int:1:0:1:{init}:{name}"]
+    L += ["", "# locals of the rules edge:"]
     for c in spec.commands:
         if spec.input_by_name[c].type == BOOL:
-            L.append("# " + tchecker_comment(f"  ch_{cid[c]}: working command {c}"))
+            L.append(_comment(f"  ch_{cid[c]}: working command {c}"))
         else:
-            desc = ", ".join("nominal" if j == 0 else (_num(x[1]) if x[0] == "k" else show(x[1]))
-                             for j, x in enumerate(m.tables[c]))
-            L.append("# " + tchecker_comment(f"  ch_{cid[c]}: working command {c}, an index into [{desc}]"))
-    L.append("# " + tchecker_comment("  mode: " + ", ".join(f"{i}={n}" for i, n in enumerate(spec.modes))))
-    L.append("#   w_<x>: the state being computed; s_<x>, p2_<x>: the shadow run from cap + 1")
-    L.append("")
-    L.append(f"process:{INPUT}")
-    L.append(f"location:{INPUT}:pick{{initial:}}")
-    L.append("# input classes (representative inputs)")
+            L.append(_comment(f"  ch_{cid[c]}: working command {c}, an index into [{channel_legend(m, c, num)}]"))
+    L.append(_comment("  mode: " + mode_legend(spec)))
+    L += ["#   w_<x>: the state being computed; s_<x>, p2_<x>: the shadow run from cap + 1", ""]
+    return L
+
+
+def _input_process(m: TickModel, anames: list[str], values: dict[str, np.ndarray]) -> list[str]:
+    """``input``: one self-loop per class, setting the atoms that hold on its representative
+    (``hold`` for an invalid one)."""
+    fs = set(m.failsafe_classes)
+    L = [f"process:{INPUT}", f"location:{INPUT}:pick{{initial:}}", "# input classes (representative inputs)"]
     for cl in m.ab.classes:
         j = cl.index
-        L.append("# " + tchecker_comment(f"class {j}: " + ", ".join(f"{k}={_num(v)}" for k, v in cl.inputs.items())
-                                         + (" (invalid: fail-safe, state held)" if j in fs else "")))
+        L.append(_comment(f"class {j}: " + class_inputs(cl) + (" (invalid: fail-safe, state held)" if j in fs else "")))
         if j in fs:
             L.append(f"edge:{INPUT}:pick:pick:hold")
             continue
         ones = "; ".join(f"{a} = 1" for a in anames if values[a][j])
         L.append(f"edge:{INPUT}:pick:pick:tick" + (f"{{do:{tchecker_attr(ones)}}}" if ones else ""))
     L.append("")
-    L.append(f"process:{PROCESS}")
-    L.append(f"location:{PROCESS}:tick{{initial:}}")
-    L.append(f"location:{PROCESS}:done{{committed:}}")
-    for sink in sinks:
-        L.append(f"location:{PROCESS}:{sink}{{labels:{tchecker_attr(sink)}}}")
-    L.append("")
-    L.append(f"sync:{INPUT}@tick:{PROCESS}@tick")
-    if fs:
-        L.append(f"sync:{INPUT}@hold:{PROCESS}@hold")
-        L.append(f"edge:{PROCESS}:tick:tick:hold")
-    L.append("")
-    L.append("# the rules of one tick")
-    L.append(f"edge:{PROCESS}:tick:done:tick{{do:\n{tchecker_attr(rules)}\n}}")
-    L.append("")
-    L.append("# end of the tick: no follow-up, or a saturated counter that came down takes any value up to its cap")
-    L.append(f"edge:{PROCESS}:done:tick:settle" + (f"{{do:{tchecker_attr(reset)}}}" if reset else ""))
+    return L
+
+
+def _shield_process(m: TickModel, down: list[str], vid: dict[str, str], props: _Properties, rules: str,
+                    reset: str) -> list[str]:
+    """``shield``: the rules edge ``tick -> done``, the end of the tick (settle, saturate) and the
+    edges to the property locations."""
+    sinks = [s for s, _e, _g in props.checks]
+    L = [f"process:{PROCESS}", f"location:{PROCESS}:tick{{initial:}}", f"location:{PROCESS}:done{{committed:}}"]
+    L += [f"location:{PROCESS}:{sink}{{labels:{tchecker_attr(sink)}}}" for sink in sinks]
+    L += ["", f"sync:{INPUT}@tick:{PROCESS}@tick"]
+    if m.failsafe_classes:
+        L += [f"sync:{INPUT}@hold:{PROCESS}@hold", f"edge:{PROCESS}:tick:tick:hold"]
+    L += ["", "# the rules of one tick", f"edge:{PROCESS}:tick:done:tick{{do:\n{tchecker_attr(rules)}\n}}", "",
+          "# end of the tick: no follow-up, or a saturated counter that came down takes any value up to its cap",
+          f"edge:{PROCESS}:done:tick:settle" + (f"{{do:{tchecker_attr(reset)}}}" if reset else "")]
     for c in down:
         x = vid[c]
-        for val in range(1, caps[c] + 1):
+        for val in range(1, m.caps[c] + 1):
             act = "; ".join([f"v_{x} = {val}", *([reset] if reset else [])])
             L.append(f"edge:{PROCESS}:done:tick:saturate{{provided:{tchecker_attr(f'hf_{x} == 1 && v_{x} < {val}')}"
                      f" : do:{tchecker_attr(act)}}}")
-    if checks:
-        L.append("")
-        L.append("# properties: a violation (fail_<id>) or a witness (reach_<id>) in this tick")
-        for (sink, ev, guard), p in zip(checks, spec.properties, strict=True):
-            L.append("# " + tchecker_comment(f"{p.kind} {p.id}: {p.description}"))
-            L.append(f"edge:{PROCESS}:done:{sink}:{ev}{{provided:{tchecker_attr(guard)}}}")
-    return "\n".join(L) + "\n"
+    if props.checks:
+        L += ["", "# properties: a violation (fail_<id>) or a witness (reach_<id>) in this tick"]
+        for (sink, ev, guard), p in zip(props.checks, m.spec.properties, strict=True):
+            L += [_comment(f"{p.kind} {p.id}: {p.description}"),
+                  f"edge:{PROCESS}:done:{sink}:{ev}{{provided:{tchecker_attr(guard)}}}"]
+    return L

@@ -17,21 +17,29 @@ No clocks: the tick is discrete.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import numpy as np
 
 from pss_spec.expr import BOOL
 from pss_spec.model import Spec
 from pss_spec.quoting import c_comment, xml_text
 
-from .export_promela import (
-    FALSE,
-    TRUE,
-    CaseVisitor,
-    ExportError,
-    StmtWriter,
-    TickModel,
-    build_model,
+from .export_common import (
+    PropertyTerm,
+    atom_key,
+    atom_order,
+    c_ident,
+    channel_legend,
+    follow_condition,
+    main_run,
+    mode_legend,
+    prepared_model,
+    property_terms,
+    provenance,
+    shadow_runs,
+    state_decls,
+    store_state,
 )
+from .export_promela import FALSE, TRUE, CaseVisitor, StmtWriter, TickModel
 from .show import show
 
 __all__ = ["UppaalExpr", "export_uppaal"]
@@ -49,210 +57,170 @@ def _b(s: str) -> str:
 
 
 class UppaalStmts(StmtWriter):
+    if_else, if_end = "} else {", "}"
+
     def assign(self, target: str, value: str, boolean: bool = False) -> None:
         self.out(f"{target} = {_b(value) if boolean else value};")
 
-    def if_chain(self, branches: list[tuple[str, Callable[[], None]]], orelse: Callable[[], None]) -> None:
-        if not branches:
-            orelse()
-            return
-        (c, run), rest = branches[0], branches[1:]
-        if c == TRUE:
-            run()
-            return
-        if c == FALSE:
-            self.if_chain(rest, orelse)
-            return
-        self.out(f"if ({c}) {{")
-        self.depth += 1
-        run()
-        self.depth -= 1
-        self.out("} else {")
-        self.depth += 1
-        self.if_chain(rest, orelse)
-        self.depth -= 1
-        self.out("}")
+    def if_open(self, c: str) -> list[str]:
+        return [f"if ({c}) {{"]
 
 
-def _id(s: str) -> str:
-    return "".join(ch if ch.isalnum() else "_" for ch in s)
+def _same(s: str) -> str:
+    return s  # UPPAAL keeps the spec's variable names
 
 
 def export_uppaal(spec: Spec, model: TickModel | None = None) -> str:
     """The UPPAAL XML model of ``spec`` (deterministic text)."""
-    m = model if model is not None else build_model(spec)
-    K = m.n_classes
-    if K == 0:
-        raise ExportError("the abstraction has no input class")
-    caps = m.caps
+    m = prepared_model(spec, model)
     down = m.countdown_counters()
 
-    def vis(prefix: str) -> UppaalExpr:
-        return UppaalExpr(m, lambda n: prefix + n, lambda n: "v_" + n, lambda c: "ch_" + _id(c))
+    def writer(prefix: str) -> UppaalStmts:
+        return UppaalStmts(UppaalExpr(m, lambda n: prefix + n, lambda n: "v_" + n, lambda c: "ch_" + c_ident(c)))
 
-    body: list[str] = []
-    for c in down:
-        w = UppaalStmts(vis("s_"))
-        w.depth = 1
-        w.out(f"if (v_{c} == {caps[c]}) {{")
-        w.depth += 1
-        for v in spec.variables:
-            w.assign(f"s_{v.name}", f"v_{v.name}", v.type == BOOL)
-        w.assign(f"s_{c}", str(caps[c] + 1))
-        w.tick()
-        w.assign(f"p2_{c}", f"s_{c}")
-        w.depth -= 1
-        w.out("}")
-        body += w.lines
-    main = UppaalStmts(vis("w_"))
-    main.depth = 1
-    for v in spec.variables:
-        main.assign(f"w_{v.name}", f"v_{v.name}", v.type == BOOL)
-    main.tick()
+    body = shadow_runs(m, down, writer, _same, 1, lambda x, cap: f"if (v_{x} == {cap}) {{", ("}",))
+    main = main_run(m, writer, _same, 1)
     body += main.lines
-    for c in down:
-        body.append(f"  hf_{c} = (v_{c} == {caps[c]} && p2_{c} == w_{c} + 1 && w_{c} < {caps[c]});")
-    pv = vis("w_")
-    queries: list[tuple[str, str]] = []
-    gdecl: list[str] = []
-    for p in spec.properties:
-        pid = _id(p.id)
-        e = _b(pv.bool_of(p.expr))
-        if p.kind == "invariant":
-            gdecl.append(f"bool ok_{pid} = true; // invariant {p.id}")
-            body.append(f"  ok_{pid} = {e};")
-            queries.append((f"A[] ok_{pid}", c_comment(f"invariant {p.id}: {p.description}")))
-        elif p.kind == "reachable":
-            gdecl.append(f"bool hit_{pid} = false; // reachable {p.id}")
-            body.append(f"  hit_{pid} = {e};")
-            queries.append((f"E<> hit_{pid}", c_comment(f"reachable {p.id}: {p.description}")))
-        elif p.kind == "response":
-            assert p.trigger is not None
-            trig = _b(pv.bool_of(p.trigger))
-            n = p.within
-            gdecl.append(f"int[0,{max(n, 1)}] pend_{pid} = 0; // response {p.id}: ticks left for the oldest obligation")
-            gdecl.append(f"bool ok_{pid} = true;")
-            body += [f"  if (pend_{pid} > 0 && {e}) {{ pend_{pid} = 0; }}",
-                     f"  else if (pend_{pid} > 0) {{ ok_{pid} = ok_{pid} && pend_{pid} > 1; "
-                     f"pend_{pid} = pend_{pid} > 1 ? pend_{pid} - 1 : 0; }}",
-                     f"  if (pend_{pid} == 0 && {trig} && !({e})) {{ ok_{pid} = ok_{pid} && {n} > 0; "
-                     f"pend_{pid} = {max(n, 1) if n > 0 else 0}; }}"]
-            queries.append((f"A[] ok_{pid}", f"response {p.id}: {show(p.trigger)} => within {n} ticks {show(p.expr)}"))
-    for v in spec.variables:
-        if v.name in caps:
-            body.append(f"  v_{v.name} = w_{v.name} > {caps[v.name]} ? {caps[v.name]} : w_{v.name};")
-        elif v.type == BOOL:
-            body.append(f"  v_{v.name} = w_{v.name};")
-        else:
-            body.append(f"  v_{v.name} = w_{v.name};")
-    values = m.atom_values()
-    anames = sorted(values, key=lambda s: int(s[1:]))
+    body += [f"  hf_{c} = ({follow_condition(c, m.caps[c])});" for c in down]
+    terms = property_terms(spec, main.vis)
+    body += _property_updates(terms)
+    body += store_state(spec, m.caps, _same, "  ", lambda x, cap: f"w_{x} > {cap} ? {cap} : w_{x}")
+    values = m.atom_values()  # the atoms are complete once the tick and the properties are rendered
+    decl = "\n".join([*_globals(m, down, terms, values), "", *_tick_function(m, down, atom_order(values), body)])
+    return "\n".join(_nta(m, down, decl + "\n", _queries(terms))) + "\n"
 
-    D: list[str] = []
-    head = f"UPPAAL model of the PSS spec '{spec.name}' {spec.version} (sha256 {spec.sha256[:16]}),"
-    D.append("// " + c_comment(head))
-    D.append("// generated by pss_check.export_uppaal with pss-check's input abstraction. Do not edit.")
-    D.append(f"const int K = {K}; // input classes")
-    D.append("// atomic predicates: their value on each class representative")
-    for a in anames:
-        key = next(k for k, n in m.atom_names.items() if n == a)
+
+def _property_updates(terms: list[PropertyTerm]) -> list[str]:
+    """What ``tick`` sets for the queries: ``ok_<id>``, ``hit_<id>``, a response's monitor ``pend_<id>``."""
+    out: list[str] = []
+    for t in terms:
+        pid, e = c_ident(t.prop.id), _b(t.expr)
+        if t.kind == "invariant":
+            out.append(f"  ok_{pid} = {e};")
+        elif t.kind == "reachable":
+            out.append(f"  hit_{pid} = {e};")
+        else:
+            trig, n = _b(t.trigger), t.prop.within
+            out += [f"  if (pend_{pid} > 0 && {e}) {{ pend_{pid} = 0; }}",
+                    f"  else if (pend_{pid} > 0) {{ ok_{pid} = ok_{pid} && pend_{pid} > 1; "
+                    f"pend_{pid} = pend_{pid} > 1 ? pend_{pid} - 1 : 0; }}",
+                    f"  if (pend_{pid} == 0 && {trig} && !({e})) {{ ok_{pid} = ok_{pid} && {n} > 0; "
+                    f"pend_{pid} = {max(n, 1) if n > 0 else 0}; }}"]
+    return out
+
+
+def _property_globals(terms: list[PropertyTerm]) -> list[str]:
+    out: list[str] = []
+    for t in terms:
+        p, pid = t.prop, c_ident(t.prop.id)
+        if t.kind == "invariant":
+            out.append(f"bool ok_{pid} = true; // invariant {p.id}")
+        elif t.kind == "reachable":
+            out.append(f"bool hit_{pid} = false; // reachable {p.id}")
+        else:
+            out.append(f"int[0,{max(p.within, 1)}] pend_{pid} = 0; // response {p.id}: ticks left for the "
+                       "oldest obligation")
+            out.append(f"bool ok_{pid} = true;")
+    return out
+
+
+def _queries(terms: list[PropertyTerm]) -> list[tuple[str, str]]:
+    """(formula, comment) per property: ``A[] ok_<id>`` (invariant, response), ``E<> hit_<id>``."""
+    out: list[tuple[str, str]] = []
+    for t in terms:
+        p, pid = t.prop, c_ident(t.prop.id)
+        if t.kind == "invariant":
+            out.append((f"A[] ok_{pid}", c_comment(f"invariant {p.id}: {p.description}")))
+        elif t.kind == "reachable":
+            out.append((f"E<> hit_{pid}", c_comment(f"reachable {p.id}: {p.description}")))
+        else:
+            assert p.trigger is not None
+            out.append((f"A[] ok_{pid}", f"response {p.id}: {show(p.trigger)} => within {p.within} ticks "
+                        f"{show(p.expr)}"))
+    return out
+
+
+def _globals(m: TickModel, down: list[str], terms: list[PropertyTerm], values: dict[str, np.ndarray]) -> list[str]:
+    """The global declarations: the atoms' tables per class, the discrete state, the follow-up
+    flags and the property booleans."""
+    spec = m.spec
+    D = ["// " + c_comment(provenance(spec, "UPPAAL")),
+         "// generated by pss_check.export_uppaal with pss-check's input abstraction. Do not edit.",
+         f"const int K = {m.n_classes}; // input classes",
+         "// atomic predicates: their value on each class representative"]
+    for a in atom_order(values):
         vals = ", ".join("true" if x else "false" for x in values[a])
-        D.append(f"const bool {a.upper()}[K] = {{{vals}}}; // {key}")
+        D.append(f"const bool {a.upper()}[K] = {{{vals}}}; // {atom_key(m, a)}")
     if m.failsafe_classes:
         fs = set(m.failsafe_classes)
-        D.append("const bool FSAFE[K] = {" + ", ".join("true" if k in fs else "false" for k in range(K))
+        D.append("const bool FSAFE[K] = {" + ", ".join("true" if k in fs else "false" for k in range(m.n_classes))
                  + "}; // invalid representative: fail-safe, state held")
     D.append("// discrete state")
-    for v in spec.variables:
-        if v.type == BOOL:
-            D.append(f"bool v_{v.name} = {'true' if v.init else 'false'}; // flag")
-        elif v.kind == "value":
-            dom = m.domains[v.name]
-            D.append(f"int[0,{len(dom) - 1}] v_{v.name} = 0; // value: index into "
-                     f"[{', '.join(repr(x) for x in dom)}]")
-        elif v.name in caps:
-            D.append(f"int[0,{caps[v.name]}] v_{v.name} = {min(int(v.init), caps[v.name])}; "
-                     f"// counter, saturated: {caps[v.name]} means >= {caps[v.name]}")
+    for d in state_decls(m):
+        x = d.var.name
+        if d.kind == "flag":
+            D.append(f"bool v_{x} = {'true' if d.init else 'false'}; // {d.legend(repr)}")
+        elif d.hi is None:
+            D.append(f"int v_{x} = {d.init}; // {d.legend(repr)}")
         else:
-            D.append(f"int v_{v.name} = {int(v.init)}; // counter (not saturated)")
-    for c in down:
-        D.append(f"bool hf_{c} = false; // {c} came down from its cap: every value up to it follows")
-    D += gdecl
-    D.append("")
-    D.append("void tick(int[0,K-1] k) {")
-    for a in anames:
-        D.append(f"  bool {a} = {a.upper()}[k];")
+            D.append(f"int[{d.lo},{d.hi}] v_{x} = {d.init}; // {d.legend(repr)}")
+    D += [f"bool hf_{c} = false; // {c} came down from its cap: every value up to it follows" for c in down]
+    return D + _property_globals(terms)
+
+
+def _tick_function(m: TickModel, down: list[str], anames: list[str], body: list[str]) -> list[str]:
+    """``void tick(int[0,K-1] k)``: the class's atoms, the locals (working command, mode, working
+    and shadow state), then ``body``; nothing changes for an invalid class."""
+    spec = m.spec
+    D = ["void tick(int[0,K-1] k) {"]
+    D += [f"  bool {a} = {a.upper()}[k];" for a in anames]
     for c in spec.commands:
         if spec.input_by_name[c].type == BOOL:
-            D.append(f"  bool ch_{_id(c)}; // working command {c}")
+            D.append(f"  bool ch_{c_ident(c)}; // working command {c}")
         else:
-            desc = ", ".join("nominal" if j == 0 else (repr(x[1]) if x[0] == "k" else show(x[1]))
-                             for j, x in enumerate(m.tables[c]))
-            D.append(f"  int ch_{_id(c)}; // working command {c}: index into [{desc}]")
-    D.append("  int mode; // " + ", ".join(f"{i}={n}" for i, n in enumerate(spec.modes)))
-    for v in spec.variables:
-        D.append(f"  {'bool' if v.type == BOOL else 'int'} w_{v.name};")
+            D.append(f"  int ch_{c_ident(c)}; // working command {c}: index into [{channel_legend(m, c, repr)}]")
+    D.append("  int mode; // " + mode_legend(spec))
+    D += [f"  {'bool' if v.type == BOOL else 'int'} w_{v.name};" for v in spec.variables]
     if down:
-        for v in spec.variables:
-            D.append(f"  {'bool' if v.type == BOOL else 'int'} s_{v.name};")
-        for c in down:
-            D.append(f"  int p2_{c} = 0;")
+        D += [f"  {'bool' if v.type == BOOL else 'int'} s_{v.name};" for v in spec.variables]
+        D += [f"  int p2_{c} = 0;" for c in down]
     if m.failsafe_classes:
         D.append("  if (FSAFE[k]) { return; }")
-    D += body
-    D.append("}")
-    decl = "\n".join(D) + "\n"
+    return [*D, *body, "}"]
 
-    X: list[str] = []
-    X.append('<?xml version="1.0" encoding="utf-8"?>')
-    X.append("<!DOCTYPE nta PUBLIC '-//Uppaal Team//DTD Flat System 1.1//EN' "
-             "'http://www.it.uu.se/research/group/darts/uppaal/flat-1_2.dtd'>")
-    X.append("<nta>")
-    X.append(f"  <declaration>{xml_text(decl)}</declaration>")
-    X.append("  <template>")
-    X.append("    <name>Shield</name>")
-    X.append('    <location id="id0" x="0" y="0">')
-    X.append("      <name>tick</name>")
-    X.append("    </location>")
+
+def _transition(source: str, target: str, *labels: tuple[str, str]) -> list[str]:
+    return ["    <transition>", f'      <source ref="{source}"/>', f'      <target ref="{target}"/>',
+            *(f'      <label kind="{kind}">{text}</label>' for kind, text in labels), "    </transition>"]
+
+
+def _nta(m: TickModel, down: list[str], decl: str, queries: list[tuple[str, str]]) -> list[str]:
+    """The XML document: the declarations, the template ``Shield`` (``tick``, and ``follow`` where a
+    counter can come down from its cap), the system and the queries."""
+    X = ['<?xml version="1.0" encoding="utf-8"?>',
+         "<!DOCTYPE nta PUBLIC '-//Uppaal Team//DTD Flat System 1.1//EN' "
+         "'http://www.it.uu.se/research/group/darts/uppaal/flat-1_2.dtd'>",
+         "<nta>", f"  <declaration>{xml_text(decl)}</declaration>",
+         "  <template>", "    <name>Shield</name>",
+         '    <location id="id0" x="0" y="0">', "      <name>tick</name>", "    </location>"]
     if down:
-        X.append('    <location id="id1" x="200" y="0">')
-        X.append("      <name>follow</name>")
-        X.append("      <committed/>")
-        X.append("    </location>")
+        X += ['    <location id="id1" x="200" y="0">', "      <name>follow</name>", "      <committed/>",
+              "    </location>"]
     X.append('    <init ref="id0"/>')
-    X.append("    <transition>")
-    X.append('      <source ref="id0"/>')
-    X.append(f'      <target ref="{"id1" if down else "id0"}"/>')
-    X.append(f'      <label kind="select">k : int[0,{K - 1}]</label>')
-    X.append('      <label kind="update">tick(k)</label>')
-    X.append("    </transition>")
+    X += _transition("id0", "id1" if down else "id0", ("select", f"k : int[0,{m.n_classes - 1}]"),
+                     ("update", "tick(k)"))
     if down:
         reset = ", ".join(f"hf_{c} = false" for c in down)
-        X.append("    <transition>")
-        X.append('      <source ref="id1"/>')
-        X.append('      <target ref="id0"/>')
-        X.append(f'      <label kind="update">{xml_text(reset)}</label>')
-        X.append("    </transition>")
+        X += _transition("id1", "id0", ("update", xml_text(reset)))
         for c in down:
-            X.append("    <transition>")
-            X.append('      <source ref="id1"/>')
-            X.append('      <target ref="id0"/>')
-            X.append(f'      <label kind="select">x : int[1,{caps[c]}]</label>')
-            X.append(f'      <label kind="guard">{xml_text(f"hf_{c} && v_{c} < x")}</label>')
-            X.append(f'      <label kind="update">v_{c} = x, {xml_text(reset)}</label>')
-            X.append("    </transition>")
-    X.append("  </template>")
-    X.append("  <system>shield = Shield();\nsystem shield;</system>")
-    X.append("  <queries>")
-    X.append("    <query>")
-    X.append("      <formula>A[] not deadlock</formula>")
-    X.append("      <comment>the tick is total</comment>")
-    X.append("    </query>")
+            X += _transition("id1", "id0", ("select", f"x : int[1,{m.caps[c]}]"),
+                             ("guard", xml_text(f"hf_{c} && v_{c} < x")),
+                             ("update", f"v_{c} = x, {xml_text(reset)}"))
+    X += ["  </template>", "  <system>shield = Shield();\nsystem shield;</system>", "  <queries>",
+          "    <query>", "      <formula>A[] not deadlock</formula>", "      <comment>the tick is total</comment>",
+          "    </query>"]
     for f, c in queries:
-        X.append("    <query>")
-        X.append(f"      <formula>{xml_text(f)}</formula>")
-        X.append(f"      <comment>{xml_text(c)}</comment>")
-        X.append("    </query>")
-    X.append("  </queries>")
-    X.append("</nta>")
-    return "\n".join(X) + "\n"
+        X += ["    <query>", f"      <formula>{xml_text(f)}</formula>", f"      <comment>{xml_text(c)}</comment>",
+              "    </query>"]
+    X += ["  </queries>", "</nta>"]
+    return X
