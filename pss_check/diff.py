@@ -674,47 +674,57 @@ def _failsafe_status(r: DiffResult, domains_differ: bool) -> str:
             "domain")
 
 
-def _search(prod: _Product, res: DiffResult, max_states: int, max_depth: int, incomplete: list[str],
-            verbose: bool) -> None:
-    joint = prod.joint
-    ps = prod.ps
-    init = np.concatenate([prod.encs[0].init(), prod.encs[1].init()], axis=1)
-    frontier_codes = init
-    frontier_ids = np.zeros(1, dtype=np.int64)
-    runs: list[tuple[np.ndarray, np.ndarray]] = [(prod.packer.keys(init), np.zeros(1, dtype=np.int64))]
-    parents: list[np.ndarray] = [np.full(1, -1, dtype=np.int64)]
-    pcls: list[np.ndarray] = [np.full(1, -1, dtype=np.int64)]
-    n_nodes, n_edges, depth = 1, 0, 0
-    unknown_seen = False
-    t0 = time.perf_counter()
+class _Search:
+    """The breadth-first search over the product: the frontier (codes and node ids), the visited
+    set as sorted runs of packed keys (merged like a log-structured tree), and per node its parent
+    and the class taken (the shortest distinguishing sequence is read back from them)."""
 
-    def lookup(cand: np.ndarray) -> np.ndarray:
+    def __init__(self, prod: _Product) -> None:
+        self.prod = prod
+        init = np.concatenate([prod.encs[0].init(), prod.encs[1].init()], axis=1)
+        self.frontier_codes = init
+        self.frontier_ids = np.zeros(1, dtype=np.int64)
+        self.runs: list[tuple[np.ndarray, np.ndarray]] = [(prod.packer.keys(init), np.zeros(1, dtype=np.int64))]
+        self.parents: list[np.ndarray] = [np.full(1, -1, dtype=np.int64)]
+        self.pcls: list[np.ndarray] = [np.full(1, -1, dtype=np.int64)]
+        self.n_nodes, self.n_edges, self.depth = 1, 0, 0
+        self.unknown_seen = False
+        self.t0 = time.perf_counter()
+
+    # ---- the visited set and the witness ------------------------------------------------------
+    def lookup(self, cand: np.ndarray) -> np.ndarray:
+        """The node id of each packed key, -1 where it was not visited."""
         ids = np.full(len(cand), -1, dtype=np.int64)
-        for rk, rid in runs:
+        for rk, rid in self.runs:
             pos = np.minimum(np.searchsorted(rk, cand), len(rk) - 1)
             hit = rk[pos] == cand
             ids[hit] = rid[pos[hit]]
         return ids
 
-    def path(node: int) -> list[int]:
-        par = np.concatenate(parents)
-        cl = np.concatenate(pcls)
+    def path(self, node: int) -> list[int]:
+        """The classes from reset to ``node``."""
+        par = np.concatenate(self.parents)
+        cl = np.concatenate(self.pcls)
         out: list[int] = []
         while par[node] >= 0:
             out.append(int(cl[node]))
             node = int(par[node])
         return out[::-1]
 
-    def inputs_of(node: int, k: int, wit: dict[str, Any] | None) -> list[dict[str, Any]]:
-        seq = [dict(joint.classes[c].inputs) for c in path(node)]
-        return [*seq, dict(wit) if wit is not None else dict(joint.classes[k].inputs)]
+    def inputs_of(self, node: int, k: int, wit: dict[str, Any] | None) -> list[dict[str, Any]]:
+        """The input sequence to ``node``, then class ``k`` (its z3 witness, else its representative)."""
+        classes = self.prod.joint.classes
+        seq = [dict(classes[c].inputs) for c in self.path(node)]
+        return [*seq, dict(wit) if wit is not None else dict(classes[k].inputs)]
 
-    while True:
-        # the pair of sigmas of every frontier state; new ones are evaluated
-        sids = np.empty(len(frontier_codes), dtype=np.int64)
-        for c0 in range(0, len(frontier_codes), CHUNK_ROWS):
-            fc = frontier_codes[c0:c0 + CHUNK_ROWS]
-            keys, bits, svals = prod.pair_keys(fc)
+    # ---- one level ----------------------------------------------------------------------------
+    def frontier_sigmas(self) -> np.ndarray:
+        """The id of the pair of sigmas of every frontier state; new pairs are evaluated
+        (:meth:`_Product.add_pair_sigmas`) in the order of their ids."""
+        prod, ps = self.prod, self.prod.ps
+        sids = np.empty(len(self.frontier_codes), dtype=np.int64)
+        for c0 in range(0, len(self.frontier_codes), CHUNK_ROWS):
+            keys, bits, svals = prod.pair_keys(self.frontier_codes[c0:c0 + CHUNK_ROWS])
             u, first, inv = np.unique(keys, return_index=True, return_inverse=True)
             ids_u = np.empty(len(u), dtype=np.int64)
             new_at: list[int] = []
@@ -728,45 +738,58 @@ def _search(prod: _Product, res: DiffResult, max_states: int, max_depth: int, in
                 na = first[np.array(new_at)]
                 prod.add_pair_sigmas([b[na] for b in bits], [s[na] for s in svals])
             sids[c0:c0 + CHUNK_ROWS] = ids_u[inv.reshape(-1)]
+        return sids
+
+    def decides(self, res: DiffResult, sids: np.ndarray, max_states: int, max_depth: int,
+                incomplete: list[str]) -> bool:
+        """Record the first mode difference; stop at the first command difference of this level
+        (``res`` different, its sequence replayed) or at the budget (``res`` inconclusive)."""
+        ps, depth = self.prod.ps, self.depth
         cmd_cls = np.asarray(ps.cmd_cls, dtype=np.int64)[sids]
-        unknown_seen |= bool(np.asarray(ps.unknown, dtype=bool)[sids].any())
+        self.unknown_seen |= bool(np.asarray(ps.unknown, dtype=bool)[sids].any())
         hit = np.nonzero(cmd_cls >= 0)[0]
         if res.mode is None:
             mc = np.asarray(ps.mode_cls, dtype=np.int64)[sids]
             mh = np.nonzero(mc >= 0)[0]
             if len(mh):
-                node, k = int(frontier_ids[mh[0]]), int(mc[mh[0]])
-                res.mode = _confirm(res.old, res.new, "mode", inputs_of(node, k, None), "class representative")
+                node, k = int(self.frontier_ids[mh[0]]), int(mc[mh[0]])
+                res.mode = _confirm(res.old, res.new, "mode", self.inputs_of(node, k, None), "class representative")
         if len(hit):
             r = int(hit[0])
-            node, k = int(frontier_ids[r]), int(cmd_cls[r])
+            node, k = int(self.frontier_ids[r]), int(cmd_cls[r])
             wit = ps.cmd_wit[int(sids[r])]
-            res.difference = _confirm(res.old, res.new, "commands", inputs_of(node, k, wit),
+            res.difference = _confirm(res.old, res.new, "commands", self.inputs_of(node, k, wit),
                                       "z3 witness in the class" if wit is not None else "class representative")
             res.verdict, res.depth = "different", depth + 1
-            if unknown_seen or incomplete:
+            if self.unknown_seen or incomplete:
                 res.notes.append("some comparisons were undecided (solver unknown or classes without a float "
                                  "representative): a shorter distinguishing sequence may exist")
-            break
-        if n_nodes > max_states or depth + 1 >= max_depth:
+            return True
+        if self.n_nodes > max_states or depth + 1 >= max_depth:
             res.verdict, res.depth = "inconclusive", depth + 1
-            res.reason = (f"no difference within depth {depth + 1} ({n_nodes} states); not proved equivalent "
-                          + (f"(--max-states {max_states})" if n_nodes > max_states else f"(--max-depth {max_depth})"))
-            break
-        # expand the frontier: one successor per state and class group
+            res.reason = (f"no difference within depth {depth + 1} ({self.n_nodes} states); not proved equivalent "
+                          + (f"(--max-states {max_states})" if self.n_nodes > max_states
+                             else f"(--max-depth {max_depth})"))
+            return True
+        return False
+
+    def successors(self, sids: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """One successor per frontier state and class group, in chunks of about CHUNK_ROWS (state,
+        group) rows: per chunk the new ones (key, codes, parent id, class), first occurrence first."""
+        prod, ps = self.prod, self.prod.ps
         level: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         gs_all = np.asarray(ps.g_start, dtype=np.int64)[sids]
         gc_all = np.asarray(ps.g_count, dtype=np.int64)[sids]
         cum = np.cumsum(gc_all)
         lo = 0
-        while lo < len(gc_all):  # chunks of about CHUNK_ROWS (state, group) rows
+        while lo < len(gc_all):
             base = int(cum[lo - 1]) if lo else 0
             hi = max(int(np.searchsorted(cum, base + CHUNK_ROWS, side="right")), lo + 1)
             gs, gc = gs_all[lo:hi], gc_all[lo:hi]
             src_local = np.repeat(np.arange(lo, hi), gc)
             off = np.arange(len(src_local)) - np.repeat(np.cumsum(gc) - gc, gc)
             grp = np.repeat(gs, gc) + off
-            rows = frontier_codes[src_local]
+            rows = self.frontier_codes[src_local]
             lcodes = ps.cat_codes[grp]
             posts = []
             for si, (s, enc) in enumerate(zip(prod.sides, prod.encs, strict=True)):
@@ -775,42 +798,68 @@ def _search(prod: _Product, res: DiffResult, max_states: int, max_depth: int, in
                 posts.append(enc.encode(s.eng.successors(enc.env(cols), lc)))
             post = np.concatenate(posts, axis=1)
             keys = prod.packer.keys(post)
-            n_edges += len(keys)
+            self.n_edges += len(keys)
             uk, fi = np.unique(keys, return_index=True)
-            new = lookup(uk) < 0
-            level.append((uk[new], post[fi[new]], frontier_ids[src_local[fi[new]]], ps.cat_cls[grp[fi[new]]]))
+            new = self.lookup(uk) < 0
+            level.append((uk[new], post[fi[new]], self.frontier_ids[src_local[fi[new]]], ps.cat_cls[grp[fi[new]]]))
             lo = hi
-        lk = np.concatenate([x[0] for x in level]) if level else np.zeros(0, dtype=runs[0][0].dtype)
+        return level
+
+    def advance(self, level: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> bool:
+        """The new states of ``level`` become the frontier and a run of the visited set; False
+        where there is none (the product is explored)."""
+        lk = np.concatenate([x[0] for x in level]) if level else np.zeros(0, dtype=self.runs[0][0].dtype)
         if not len(lk):
-            break
+            return False
         nk, ni = np.unique(lk, return_index=True)
-        ids = np.arange(n_nodes, n_nodes + len(nk), dtype=np.int64)
-        n_nodes += len(nk)
-        depth += 1
-        parents.append(np.concatenate([x[2] for x in level])[ni])
-        pcls.append(np.concatenate([x[3] for x in level])[ni])
-        frontier_codes = np.concatenate([x[1] for x in level])[ni]
-        frontier_ids = ids
-        runs.append((nk, ids))
-        while len(runs) >= 2 and len(runs[-2][0]) <= 2 * len(runs[-1][0]):
-            (ka, ia), (kb, ib) = runs[-2], runs[-1]
+        ids = np.arange(self.n_nodes, self.n_nodes + len(nk), dtype=np.int64)
+        self.n_nodes += len(nk)
+        self.depth += 1
+        self.parents.append(np.concatenate([x[2] for x in level])[ni])
+        self.pcls.append(np.concatenate([x[3] for x in level])[ni])
+        self.frontier_codes = np.concatenate([x[1] for x in level])[ni]
+        self.frontier_ids = ids
+        self.runs.append((nk, ids))
+        while len(self.runs) >= 2 and len(self.runs[-2][0]) <= 2 * len(self.runs[-1][0]):
+            (ka, ia), (kb, ib) = self.runs[-2], self.runs[-1]
             kk = np.concatenate([ka, kb])
             ii = np.concatenate([ia, ib])
             o = np.argsort(kk, kind="stable")
-            runs[-2:] = [(kk[o], ii[o])]
+            self.runs[-2:] = [(kk[o], ii[o])]
+        return True
+
+    def stats(self) -> dict[str, Any]:
+        prod = self.prod
+        return {"states": self.n_nodes, "transitions": self.n_edges, "sigma_pairs": len(prod.ps.cmd_cls),
+                "groups": prod.ps.n_groups, "levels": self.depth,
+                "search_seconds": round(time.perf_counter() - self.t0, 3),
+                "saturated": {f"{t}.{v}": c for t, e in zip(("OLD", "NEW"), prod.encs, strict=True)
+                              for v, c in e.caps.items()}}
+
+
+def _search(prod: _Product, res: DiffResult, max_states: int, max_depth: int, incomplete: list[str],
+            verbose: bool) -> None:
+    """Level by level until a difference, the budget, or an empty frontier; then the verdict."""
+    s = _Search(prod)
+    while True:
+        sids = s.frontier_sigmas()
+        if s.decides(res, sids, max_states, max_depth, incomplete) or not s.advance(s.successors(sids)):
+            break
         if verbose:
-            print(f"depth {depth}: +{len(nk)} states, {n_nodes} total, {n_edges} transitions, "
-                  f"{len(ps.cmd_cls)} sigma pairs, {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
-    res.stats.update({"states": n_nodes, "transitions": n_edges, "sigma_pairs": len(ps.cmd_cls),
-                      "groups": ps.n_groups, "levels": depth,
-                      "search_seconds": round(time.perf_counter() - t0, 3),
-                      "saturated": {f"{t}.{v}": c for t, e in zip(("OLD", "NEW"), prod.encs, strict=True)
-                                    for v, c in e.caps.items()}})
+            print(f"depth {s.depth}: +{len(s.frontier_ids)} states, {s.n_nodes} total, {s.n_edges} transitions, "
+                  f"{len(prod.ps.cmd_cls)} sigma pairs, {time.perf_counter() - s.t0:.1f} s", file=sys.stderr,
+                  flush=True)
+    res.stats.update(s.stats())
+    _conclude(res, s.depth, s.unknown_seen, incomplete)
+
+
+def _conclude(res: DiffResult, depth: int, unknown_seen: bool, incomplete: list[str]) -> None:
+    """The verdict where the search ended without a difference or a budget: the frontier is
+    empty, the whole product is explored (every state within ``depth`` ticks of reset)."""
     if res.verdict == "different" or res.reason:
         if res.mode is None:
             res.mode_status = f"no difference within depth {res.depth}"
         return
-    # the frontier is empty: the whole product is explored (every state within `depth` ticks of reset)
     res.depth = depth
     if unknown_seen:
         incomplete.append("some output comparison was undecided (solver unknown)")

@@ -22,7 +22,6 @@ ALLOWED: dict[str, int] = {
     "compose.response_check": 112,
     "props.response_search": 85,
     # being split on this branch:
-    "diff._search": 147,
     "cli.main": 124,
     "reach._component_fixed": 92,
 }
