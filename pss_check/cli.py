@@ -16,6 +16,7 @@ unknown (solver timeout, truncated exploration, unreplayable counterexample) and
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -32,10 +33,11 @@ from pss_spec.clitools import (
     exit_codes_epilog,
     write_output,
 )
+from pss_spec.model import Spec
 from pss_spec.quoting import xml_attr, xml_text
 
 from . import baseline, limits
-from .check import ANALYSES, Finding, _spec_loc, run_check
+from .check import ANALYSES, Finding, Result, _spec_loc, run_check
 from .report import SCHEMA_VERSION, _artifact, _short, render
 from .traces import write_traces
 
@@ -68,6 +70,38 @@ def main(argv: list[str] | None = None) -> int:
     # named like a subcommand is written ./check)
     if rest and rest[0] == "check":
         rest = rest[1:]
+    code = _subcommand(rest)
+    if code is not None:
+        return code
+    ap = _parser()
+    args = ap.parse_args(rest)
+    values = _check_usage(ap, args)
+    base_path, base = _baseline_of(args)
+    try:
+        # a Path, so that a missing file or a folder is reported as such, never read as YAML text
+        spec = with_parameters(ablate(load(Path(args.spec)), args.ablate, origin="--ablate"), values, origin="--set")
+    except SpecError as exc:
+        print(str(exc), file=sys.stderr)
+        if args.format != "text":  # CI still gets a document of the format it asked for
+            _emit(render_spec_error(exc, args.format), args.output)
+        return 2
+    except OSError as exc:
+        print(f"pss-check: error: {exc}", file=sys.stderr)
+        return 2
+    result = run_check(spec, tuple(args.only) if args.only else ANALYSES, args.max_states, args.timeout_ms,
+                       args.exact_max_states)
+    _add_baseline_findings(result, spec, args, base_path, base)
+    _emit(render(result, args.format, args.timings, args.verbose), args.output)
+    if args.save_traces:
+        write_traces(spec, result.verdicts, args.save_traces)
+    if args.diagram:
+        _draw_diagram(result, spec, args.diagram)
+    return result.exit_code
+
+
+def _subcommand(rest: list[str]) -> int | None:
+    """The exit code of ``export``, ``show``, ``diff`` or ``robustness`` (each its own command
+    line), None for a check."""
     if rest and rest[0] == "export":  # = pss-check-export (kept as an alias)
         from . import export_cli
         return export_cli.main(rest[1:])
@@ -80,6 +114,10 @@ def main(argv: list[str] | None = None) -> int:
     if rest and rest[0] == "robustness":  # pss-check robustness [SPEC] (pss_check.robustness)
         from . import robustness
         return robustness.main(rest[1:])
+    return None
+
+
+def _parser() -> OneLineParser:
     ap = _Parser(prog="pss-check", description="Check a PSS spec: overlaps, reachability, properties.",
                  epilog=exit_codes_epilog("1 a property is refuted or an expect: is not met",
                                           "3 no error, but some verdict is unknown")
@@ -112,6 +150,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--diagram", type=Path, metavar="FILE",
                     help="draw the operational-state diagram (modes and the mode changes the exploration "
                     "saw) to FILE (.svg, .png or .pdf)")
+    _add_transform_and_baseline_options(ap)
+    return ap
+
+
+def _add_transform_and_baseline_options(ap: OneLineParser) -> None:
     ap.add_argument("--ablate", action="append", default=[], metavar="NAME",
                     help="remove an ablation set (target_alignment, speed_limit, geofencing) or one element "
                     "(rule:ID, guard:NAME, output:NAME, property:ID) before checking; repeatable")
@@ -124,12 +167,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--write-baseline", type=Path, metavar="FILE",
                     help="write this run's findings and counterexample fingerprints as the baseline FILE")
     ap.add_argument("--no-baseline", action="store_true", help="ignore the sibling baseline file")
-    args = ap.parse_args(rest)
+
+
+def _check_usage(ap: OneLineParser, args: argparse.Namespace) -> dict[str, str]:
+    """Everything the command line can get wrong, found before the (possibly long) check; the
+    ``--set`` assignments."""
     try:
         values = parse_assignments(args.set_params)
     except ValueError as exc:
         ap.error(str(exc))
-    # everything the command line can get wrong is found before the (possibly long) check
     at_least("--max-states", args.max_states, 1)
     at_least("--exact-max-states", args.exact_max_states, 0)
     at_least("--timeout-ms", args.timeout_ms, 1)
@@ -141,30 +187,29 @@ def main(argv: list[str] | None = None) -> int:
         check_output_file(args.diagram, "--diagram", DIAGRAM_SUFFIXES)
     if args.write_baseline:
         check_output_file(args.write_baseline, "--write-baseline")
+    return values
+
+
+def _baseline_of(args: argparse.Namespace) -> tuple[Path | None, dict[str, baseline.Entry] | None]:
+    """The baseline to compare with (``--baseline``, else the spec's sibling unless the spec is
+    transformed or a baseline is written) and its entries; a bad file is a usage error."""
     base_path = args.baseline
     if base_path is None and not (args.no_baseline or args.ablate or args.set_params or args.write_baseline):
         sibling = baseline.default_path(Path(args.spec))
         base_path = sibling if sibling.is_file() else None
-    base = None
-    if base_path is not None:
-        check_input_file(str(base_path), "--baseline")
-        try:
-            base = baseline.read(base_path)
-        except baseline.BaselineError as exc:
-            raise UsageError(str(exc)) from None
+    if base_path is None:
+        return None, None
+    check_input_file(str(base_path), "--baseline")
     try:
-        # a Path, so that a missing file or a folder is reported as such, never read as YAML text
-        spec = with_parameters(ablate(load(Path(args.spec)), args.ablate, origin="--ablate"), values, origin="--set")
-    except SpecError as exc:
-        print(str(exc), file=sys.stderr)
-        if args.format != "text":  # CI still gets a document of the format it asked for
-            _emit(render_spec_error(exc, args.format), args.output)
-        return 2
-    except OSError as exc:
-        print(f"pss-check: error: {exc}", file=sys.stderr)
-        return 2
-    result = run_check(spec, tuple(args.only) if args.only else ANALYSES, args.max_states, args.timeout_ms,
-                       args.exact_max_states)
+        return base_path, baseline.read(base_path)
+    except baseline.BaselineError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _add_baseline_findings(result: Result, spec: Spec, args: argparse.Namespace, base_path: Path | None,
+                           base: dict[str, baseline.Entry] | None) -> None:
+    """Write the baseline, or add the comparison with it to the findings, or (without one) warn
+    about each ``expect:``-accepted counterexample that no baseline pins."""
     if args.write_baseline:
         baseline.write(result, args.write_baseline)
     elif base is not None:
@@ -175,17 +220,15 @@ def main(argv: list[str] | None = None) -> int:
                                            "baseline pins its counterexample (a shorter one would pass "
                                            "unnoticed); write one with --write-baseline", _spec_loc(spec),
                                            data={"key": e.key}))
-    _emit(render(result, args.format, args.timings, args.verbose), args.output)
-    if args.save_traces:
-        write_traces(spec, result.verdicts, args.save_traces)
-    if args.diagram:
-        from .diagram import draw
 
-        st = result.stats
-        scope = (f"exact search to depth {st.get('depth')}" + (" (truncated)" if st.get("truncated") else ""))
-        draw(st.get("mode_transitions", {}), {s.name: s.title for s in spec.states}, args.diagram,
-             f"{spec.name}: mode changes seen in the {scope}")
-    return result.exit_code
+
+def _draw_diagram(result: Result, spec: Spec, path: Path) -> None:
+    from .diagram import draw
+
+    st = result.stats
+    scope = (f"exact search to depth {st.get('depth')}" + (" (truncated)" if st.get("truncated") else ""))
+    draw(st.get("mode_transitions", {}), {s.name: s.title for s in spec.states}, path,
+         f"{spec.name}: mode changes seen in the {scope}")
 
 
 def render_spec_error(exc: SpecError, fmt: str) -> str:

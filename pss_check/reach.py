@@ -390,23 +390,34 @@ def _calms(ab: Abstraction, comp: Any, c: int, ci: int, fixed: dict[str, Any],
     return all(_calms(ab, comp, c, ci + 1, {**fixed, **f}, memo) for f in sinks)
 
 
+#: a component state (its members' codes), and an edge of its graph under one class: (pre, post, the
+#: counter that a count-down from its cap reaches again at the cap, or "")
+_CState = tuple[int, ...]
+_CEdge = tuple[_CState, _CState, str]
+
+
 def _component_fixed(ab: Abstraction, comp: Any, ci: int, members: list[str], c: int,
                      fixed: dict[str, Any]) -> list[dict[str, Any]] | None:
     """The fixed states (self-loops only) that every state of component ci reaches under class c
     repeated, its upstream components held at their fixed states (``fixed``); None if some
     run may cycle among other states (a cycle that only counts a counter down at its cap is
     spurious)."""
-    ctx = comp.ctx
-    eng = ctx["eng"]
-    vars_: list[str] = ctx["vars"]
-    init = ctx["init"]
-    caps: dict[str, int] = ctx["caps"]
-    cg: Graph = ctx["graphs"][ci]
+    cg: Graph = comp.ctx["graphs"][ci]
+    explored = _component_runs(comp.ctx, cg, members, c, fixed)
+    if explored is None:
+        return None
+    return _terminal_fixed_states(cg, members, *explored)
+
+
+def _component_runs(ctx: dict[str, Any], cg: Graph, members: list[str], c: int, fixed: dict[str, Any]
+                    ) -> tuple[dict[_CState, int], list[_CEdge]] | None:
+    """The graph of component states reached under class c repeated, from every state of the
+    component graph ``cg``: (state -> discovery index, edges); None where the saturation is not exact."""
     cols = [cg.var_names.index(v) for v in members]
     start = {tuple(r) for r in cg.codes[:, cols].tolist()}
-    seen: dict[tuple[int, ...], int] = {}
+    seen: dict[_CState, int] = {}
     todo = sorted(start)
-    edges: list[tuple[tuple[int, ...], tuple[int, ...], str]] = []   # (pre, post, dec-stay counter or "")
+    edges: list[_CEdge] = []
     while todo:
         batch = [t for t in todo if t not in seen]
         todo = []
@@ -414,51 +425,82 @@ def _component_fixed(ab: Abstraction, comp: Any, ci: int, members: list[str], c:
             break
         for t in batch:
             seen[t] = len(seen)
-        n = len(batch)
-        arr = np.array(batch, dtype=np.int64).reshape(n, len(members))
-        env = {v: np.array([fixed.get(v, init[v])] * n) for v in vars_}
-        for k, v in enumerate(members):
-            env[v] = np.array([cg.decode(v, int(x)) for x in arr[:, k]])
-        memo = eng.evaluate(eng.sigma_bits(env, n))
-        lc = eng.leaf_codes(memo, n)[:, c, :]
-        post = eng.successors(env, lc)
-        branches: list[list[tuple[tuple[int, ...], str]]] = []
-        for r in range(n):
-            vals = []
-            for v in members:
-                x = post[v][r]
-                if v in caps:
-                    x = min(int(x), caps[v])
-                vals.append(x)
-            branches.append([(tuple(_encode(cg, v, x) for v, x in zip(members, vals, strict=True)), "")])
-        for v in members:
-            if v not in caps:
-                continue
-            at = [r for r in range(n) if int(env[v][r]) == caps[v]]
-            if not at:
-                continue
-            sub = {k: a[at] for k, a in env.items()}
-            sub[v] = sub[v] + 1
-            p2 = eng.successors(sub, lc[at])[v]
-            k = members.index(v)
-            for i, r in enumerate(at):
-                p1 = int(post[v][r])
-                q = int(p2[i])
-                if q == p1:
-                    continue
-                if q != p1 + 1:
-                    return None  # the saturation is not exact here
-                if p1 < caps[v]:  # counting down from "cap or more": every value p1+1 .. cap too
-                    base = list(branches[r][0][0])
-                    for val in range(p1 + 1, caps[v] + 1):
-                        b2 = list(base)
-                        b2[k] = _encode(cg, v, val)
-                        branches[r].append((tuple(b2), v if val == caps[v] else ""))
+        branches = _batch_branches(ctx, cg, members, c, fixed, batch)
+        if branches is None:
+            return None
         for r, t in enumerate(batch):
             for dst, tag in branches[r]:
                 edges.append((t, dst, tag))
                 if dst not in seen:
                     todo.append(dst)
+    return seen, edges
+
+
+def _batch_branches(ctx: dict[str, Any], cg: Graph, members: list[str], c: int, fixed: dict[str, Any],
+                    batch: list[_CState]) -> list[list[tuple[_CState, str]]] | None:
+    """Per component state of ``batch``: its successors under class c (the other variables at
+    ``fixed`` or reset), saturated at the caps; None where the saturation is not exact."""
+    eng = ctx["eng"]
+    init = ctx["init"]
+    caps: dict[str, int] = ctx["caps"]
+    n = len(batch)
+    arr = np.array(batch, dtype=np.int64).reshape(n, len(members))
+    env = {v: np.array([fixed.get(v, init[v])] * n) for v in ctx["vars"]}
+    for k, v in enumerate(members):
+        env[v] = np.array([cg.decode(v, int(x)) for x in arr[:, k]])
+    memo = eng.evaluate(eng.sigma_bits(env, n))
+    lc = eng.leaf_codes(memo, n)[:, c, :]
+    post = eng.successors(env, lc)
+    branches: list[list[tuple[_CState, str]]] = []
+    for r in range(n):
+        vals = []
+        for v in members:
+            x = post[v][r]
+            if v in caps:
+                x = min(int(x), caps[v])
+            vals.append(x)
+        branches.append([(tuple(_encode(cg, v, x) for v, x in zip(members, vals, strict=True)), "")])
+    for v in members:
+        if v in caps and not _count_down_branches(eng, cg, members, v, caps[v], env, lc, post, branches):
+            return None
+    return branches
+
+
+def _count_down_branches(eng: Any, cg: Graph, members: list[str], v: str, cap: int, env: dict[str, np.ndarray],
+                         lc: np.ndarray, post: dict[str, np.ndarray], branches: list[list[tuple[_CState, str]]]
+                         ) -> bool:
+    """Where counter ``v`` sits at its cap ("cap or more"): stepped again from ``cap + 1``; where
+    that comes down by one more, every value up to the cap is a successor too (added to
+    ``branches``, the one at the cap tagged ``v``). False where the two runs differ otherwise (the
+    saturation is not exact)."""
+    at = [r for r in range(len(branches)) if int(env[v][r]) == cap]
+    if not at:
+        return True
+    sub = {k: a[at] for k, a in env.items()}
+    sub[v] = sub[v] + 1
+    p2 = eng.successors(sub, lc[at])[v]
+    k = members.index(v)
+    for i, r in enumerate(at):
+        p1 = int(post[v][r])
+        q = int(p2[i])
+        if q == p1:
+            continue
+        if q != p1 + 1:
+            return False
+        if p1 < cap:  # counting down from "cap or more": every value p1+1 .. cap too
+            base = list(branches[r][0][0])
+            for val in range(p1 + 1, cap + 1):
+                b2 = list(base)
+                b2[k] = _encode(cg, v, val)
+                branches[r].append((tuple(b2), v if val == cap else ""))
+    return True
+
+
+def _terminal_fixed_states(cg: Graph, members: list[str], seen: dict[_CState, int], edges: list[_CEdge]
+                           ) -> list[dict[str, Any]] | None:
+    """The fixed states of the explored component graph, decoded, if they are its only terminal
+    strongly connected components once spurious cycles (every edge counts some counter down at its
+    cap) are set aside; else None."""
     dg: nx.DiGraph = nx.DiGraph()
     dg.add_nodes_from(seen)
     for a, b, tag in edges:

@@ -21,9 +21,6 @@ ALLOWED: dict[str, int] = {
     "compose.compositional": 142,  # the compositional product (an evidence source)
     "compose.response_check": 112,
     "props.response_search": 85,
-    # being split on this branch:
-    "cli.main": 124,
-    "reach._component_fixed": 92,
 }
 
 
