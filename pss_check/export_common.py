@@ -48,9 +48,11 @@ __all__ = [
     "prepared_model",
     "property_terms",
     "provenance",
+    "same_name",
     "shadow_runs",
     "state_decls",
     "store_state",
+    "writer_factory",
 ]
 
 
@@ -86,6 +88,21 @@ def prepared_model(spec: Spec, model: TickModel | None) -> TickModel:
 
 
 # ---- the rules of one tick ----------------------------------------------------------------------
+def same_name(s: str) -> str:
+    """The identity: Promela and UPPAAL keep the spec's variable names."""
+    return s
+
+
+def writer_factory(m: TickModel, stmts: Callable[[CaseVisitor], W], expr: type[CaseVisitor],
+                   var: Callable[[str], str], chan: Callable[[str], str]) -> Callable[[str], W]:
+    """``writer(prefix)``: a backend's statement writer ``stmts`` over its expression visitor
+    ``expr``, where a state variable ``x`` is ``prefix + var(x)`` (its previous value ``v_`` +
+    ``var(x)``) and a working command ``c`` is ``ch_`` + ``chan(c)``."""
+    def writer(prefix: str) -> W:
+        return stmts(expr(m, lambda n: prefix + var(n), lambda n: "v_" + var(n), lambda c: "ch_" + chan(c)))
+    return writer
+
+
 def shadow_runs(m: TickModel, down: Sequence[str], writer: Callable[[str], StmtWriter], ident: Callable[[str], str],
                 depth: int, opener: Callable[[str, int], str], closer: Sequence[str]) -> list[str]:
     """Per counter ``c`` of ``down``: where ``v_c`` is at its cap, the tick run again from ``cap + 1``

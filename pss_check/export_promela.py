@@ -87,9 +87,11 @@ from .export_common import (
     prepared_model,
     property_terms,
     provenance,
+    same_name,
     shadow_runs,
     state_decls,
     store_state,
+    writer_factory,
 )
 from .show import show
 from .vec import VecEval
@@ -696,10 +698,6 @@ class PromelaStmts(StmtWriter):
 
 
 # ---- the model -----------------------------------------------------------------------------
-def _same(s: str) -> str:
-    return s  # Promela keeps the spec's variable names
-
-
 def _ptype(lo: int, hi: int) -> str:
     if lo >= 0 and hi <= 255:
         return "byte"
@@ -740,21 +738,19 @@ def export_promela(spec: Spec, model: TickModel | None = None) -> str:
     """The Promela model of ``spec`` (deterministic text; see the module docstring)."""
     m = prepared_model(spec, model)
     down = m.countdown_counters()
-
-    def writer(prefix: str) -> PromelaStmts:
-        return PromelaStmts(PromelaExpr(m, lambda n: prefix + n, lambda n: "v_" + n, lambda c: "ch_" + c_ident(c)))
+    writer = writer_factory(m, PromelaStmts, PromelaExpr, same_name, c_ident)
 
     # 1. shadow runs (from cap + 1), 2. the main run, 3. properties — rendered first so that
     # the atoms and channel tables are complete before the declarations are written.
-    shadow = shadow_runs(m, down, writer, _same, 2, lambda x, cap: f"if :: v_{x} == {cap} ->",
+    shadow = shadow_runs(m, down, writer, same_name, 2, lambda x, cap: f"if :: v_{x} == {cap} ->",
                          (":: else -> skip", "fi;"))
-    main = main_run(m, writer, _same, 2)
+    main = main_run(m, writer, same_name, 2)
     terms = property_terms(spec, main.vis)
     values = m.atom_values()
     anames = atom_order(values)
     bits = _ClassBits(m, values, list(anames) + (["fsafe"] if m.failsafe_classes else []))
     tick = [*shadow, *main.lines, *_follow_flags(m, down), *_property_lines(terms),
-            *store_state(spec, m.caps, _same, "    ", lambda x, cap: f"(w_{x} > {cap} -> {cap} : w_{x})")]
+            *store_state(spec, m.caps, same_name, "    ", lambda x, cap: f"(w_{x} > {cap} -> {cap} : w_{x})")]
     return "\n".join([*_header(spec, m, anames), *_declarations(m, down, anames, bits, terms),
                       *_proctype(m, down, bits, tick)]) + "\n"
 

@@ -61,6 +61,7 @@ from .export_common import (
     shadow_runs,
     state_decls,
     store_state,
+    writer_factory,
 )
 from .export_promela import FALSE, TRUE, CaseVisitor, StmtWriter, TickModel
 from .show import show
@@ -205,10 +206,7 @@ def export_tchecker(spec: Spec, model: TickModel | None = None) -> str:
     vid = {v.name: tchecker_id(v.name) for v in spec.variables}
     cid = {c: tchecker_id(c) for c in spec.commands}
     ident = vid.__getitem__
-
-    def writer(prefix: str) -> TCheckerStmts:
-        return TCheckerStmts(TCheckerExpr(m, lambda n: prefix + vid[n], lambda n: "v_" + vid[n],
-                                          lambda c: "ch_" + cid[c]))
+    writer = writer_factory(m, TCheckerStmts, TCheckerExpr, ident, cid.__getitem__)
 
     # the rules edge first: it completes the atomic predicates and the channel tables
     body = shadow_runs(m, down, writer, ident, 1, lambda x, cap: f"if v_{x} == {cap} then", ("end;",))

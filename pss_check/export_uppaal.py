@@ -35,9 +35,11 @@ from .export_common import (
     prepared_model,
     property_terms,
     provenance,
+    same_name,
     shadow_runs,
     state_decls,
     store_state,
+    writer_factory,
 )
 from .export_promela import FALSE, TRUE, CaseVisitor, StmtWriter, TickModel
 from .show import show
@@ -66,25 +68,19 @@ class UppaalStmts(StmtWriter):
         return [f"if ({c}) {{"]
 
 
-def _same(s: str) -> str:
-    return s  # UPPAAL keeps the spec's variable names
-
-
 def export_uppaal(spec: Spec, model: TickModel | None = None) -> str:
     """The UPPAAL XML model of ``spec`` (deterministic text)."""
     m = prepared_model(spec, model)
     down = m.countdown_counters()
+    writer = writer_factory(m, UppaalStmts, UppaalExpr, same_name, c_ident)
 
-    def writer(prefix: str) -> UppaalStmts:
-        return UppaalStmts(UppaalExpr(m, lambda n: prefix + n, lambda n: "v_" + n, lambda c: "ch_" + c_ident(c)))
-
-    body = shadow_runs(m, down, writer, _same, 1, lambda x, cap: f"if (v_{x} == {cap}) {{", ("}",))
-    main = main_run(m, writer, _same, 1)
+    body = shadow_runs(m, down, writer, same_name, 1, lambda x, cap: f"if (v_{x} == {cap}) {{", ("}",))
+    main = main_run(m, writer, same_name, 1)
     body += main.lines
     body += [f"  hf_{c} = ({follow_condition(c, m.caps[c])});" for c in down]
     terms = property_terms(spec, main.vis)
     body += _property_updates(terms)
-    body += store_state(spec, m.caps, _same, "  ", lambda x, cap: f"w_{x} > {cap} ? {cap} : w_{x}")
+    body += store_state(spec, m.caps, same_name, "  ", lambda x, cap: f"w_{x} > {cap} ? {cap} : w_{x}")
     values = m.atom_values()  # the atoms are complete once the tick and the properties are rendered
     decl = "\n".join([*_globals(m, down, terms, values), "", *_tick_function(m, down, atom_order(values), body)])
     return "\n".join(_nta(m, down, decl + "\n", _queries(terms))) + "\n"
