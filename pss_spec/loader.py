@@ -112,7 +112,7 @@ KEYS: dict[str, dict[str, bool]] = {
         "paper": False,
         "note": False,
     },
-    "input": {"type": True, "unit": False, "range": False, "description": False},
+    "input": {"type": True, "unit": False, "range": False, "description": False, "note": False},
     "derived": {"expr": True, "unit": False, "type": False, "description": False, "note": False},
     "variable": {"type": True, "init": False, "unit": False, "description": False},
     "state": {"title": True, "description": False},
@@ -132,10 +132,14 @@ KEYS: dict[str, dict[str, bool]] = {
         "within": False,
         "description": False,
         "expect": False,
+        "assume": False,
     },
 }
 PROPERTY_KINDS = ("invariant", "response", "reachable")
 EXPECTS = ("", "proved", "refuted", "reachable", "unreachable")
+#: What a property may assume (``assume:``); ``valid_inputs``: decided only over input sequences
+#: without a fail-safe tick (docs/check.md, "Physical input ranges and fail-safe ticks").
+ASSUMES = ("", "valid_inputs")
 _DECIMAL = re.compile(r"[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?")
 _WHOLE = re.compile(r"[0-9]+")
 _CASE_SPLITS = ("min", "max", "abs")  # builtins that split on the sign of a difference (with if)
@@ -647,6 +651,7 @@ class _Builder:
                     self.string(m.get("description"), "description"),
                     self.loc(n),
                     rng,
+                    self.string(m.get("note"), "note"),
                 )
             )
         return tuple(out)
@@ -1063,6 +1068,15 @@ class _Builder:
                     f"expect must be one of {', '.join(e for e in EXPECTS if e)}",
                     suggest(expect, EXPECTS),
                 )
+            assume = self.string(m.get("assume"), "assume", "")
+            if assume not in ASSUMES:
+                self.err(
+                    m.get("assume"),
+                    "property",
+                    f"assume must be one of {', '.join(a for a in ASSUMES if a)}",
+                    suggest(assume, ASSUMES),
+                )
+                assume = ""
             scope = Scope(self.file, syms, pre=pre, raw=raw, what=f"property {pid}")
             e = self.expr(m.get("expr"), scope, per_tick=False)
             if e is not None and e.ty != BOOL:
@@ -1099,7 +1113,8 @@ class _Builder:
                 continue
             out.append(
                 Property(
-                    pid, kind, e, self.string(m.get("description"), "description"), self.loc(pn), trig, within, expect
+                    pid, kind, e, self.string(m.get("description"), "description"), self.loc(pn), trig, within, expect,
+                    assume,
                 )
             )
         return tuple(out)

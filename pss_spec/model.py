@@ -80,6 +80,8 @@ class Input:
     description: str
     loc: Loc
     range: tuple[float, float] | None = None
+    #: where the range comes from (the spec's ``note:``)
+    note: str = ""
 
 
 @dataclass(frozen=True)
@@ -238,6 +240,9 @@ class Property:
     ``invariant``: ``expr`` holds on every tick. ``response``: whenever ``trigger`` holds,
     ``expr`` holds within ``within`` ticks (that tick included). ``reachable``: some input
     sequence makes ``expr`` hold. ``expect`` is the verdict the author expects, if stated.
+    Fail-safe ticks (an input NaN, infinite or outside its range) belong to the checked input
+    sequences unless ``assume`` is ``"valid_inputs"``: the property is then claimed only for
+    input sequences whose every tick is valid.
     """
 
     id: str
@@ -248,6 +253,11 @@ class Property:
     trigger: Expr | None = None
     within: int = 0
     expect: str = ""
+    assume: str = ""
+
+    @property
+    def assumes_valid_inputs(self) -> bool:
+        return self.assume == "valid_inputs"
 
 
 @dataclass(frozen=True)

@@ -35,17 +35,30 @@ parameters:
   P_failsafe:   {value: 1.0, range: [0, 1], description: Brake of the fail-safe command (toolkit addition)}
 
 inputs:
-  x:        {type: real, unit: m, range: [-100000, 100000], description: "Ego x, CARLA world frame"}
-  y:        {type: real, unit: m, range: [-100000, 100000], description: "Ego y, CARLA world frame"}
-  yaw:      {type: real, unit: deg, range: [-720, 720], description: Ego yaw}
-  vx:       {type: real, unit: m/s, range: [-200, 200], description: World-frame velocity x}
-  vy:       {type: real, unit: m/s, range: [-200, 200], description: World-frame velocity y}
-  vz:       {type: real, unit: m/s, range: [-200, 200], description: World-frame velocity z}
-  x_goal:   {type: real, unit: m, range: [-100000, 100000], description: Target slot centre x}
-  gear:     {type: int, range: [-1, 100], description: Reported gear (unused by the paper's rules)}
-  throttle: {type: real, range: [0, 1], description: Nominal throttle u_th}
-  brake:    {type: real, range: [0, 1], description: Nominal brake u_br}
-  steer:    {type: real, range: [-1, 1], description: Nominal steer}
+  # Physical ranges (issue 11 section 3). A value outside its range (or NaN/inf) is a fail-safe
+  # tick: the fail-safe command, the state held. The numbers come from the paper's vehicle and
+  # lot (CARLA Town04_Opt, Tesla Model 3; sim/data/town04_lot.yaml, sim/vehicle.py); margins
+  # wide enough that no healthy closed-loop run of the simulator leaves them
+  # (tests/sim/test_input_ranges.py).
+  x:        {type: real, unit: m, range: [164, 404], description: "Ego x, CARLA world frame",
+             note: "Town04 lot x in [264, 304] m (sim/data/town04_lot.yaml bounds_m) plus 100 m on each side"}
+  y:        {type: real, unit: m, range: [-341, -78], description: "Ego y, CARLA world frame (left-handed)",
+             note: "Town04 lot y in [-241, -178] m (bounds_m) plus 100 m on each side; covers Y_boundary's range"}
+  yaw:      {type: real, unit: deg, range: [-180, 180], description: "Ego yaw, as CARLA reports it",
+             note: "CARLA reports the yaw in [-180, 180] deg (the simulator wraps it there); aligned (abs(yaw) > 170 deg) is only meaningful on that interval"}
+  vx:       {type: real, unit: m/s, range: [-40, 40], description: World-frame velocity x,
+             note: "The simulated car's top speed is 18.0 m/s (throttle 1: 3.5 m/s^2 = 0.25 + 0.01 v^2, sim/vehicle.py), either direction; margin x2.2 (144 km/h)"}
+  vy:       {type: real, unit: m/s, range: [-40, 40], description: World-frame velocity y,
+             note: "As vx: top speed 18.0 m/s, margin x2.2"}
+  vz:       {type: real, unit: m/s, range: [-10, 10], description: World-frame velocity z,
+             note: "The lot is flat (the simulator's vz is 0; CARLA reports small values on curbs); 10 m/s is a 5 m fall in 1 s"}
+  x_goal:   {type: real, unit: m, range: [164, 404], description: Target slot centre x,
+             note: "Slot rows at x = 272.5 .. 298.5 m (rows_x_m); the same range as x"}
+  gear:     {type: int, range: [-1, 8], description: "Reported gear (unused by the paper's rules)",
+             note: "CARLA reports -1 (reverse), 0 (before the first gear engages) and the forward gears 1..N of the blueprint's gearbox (assumed N <= 8); the simulator reports -1, 0, 1"}
+  throttle: {type: real, range: [0, 1], description: Nominal throttle u_th, note: "CARLA VehicleControl.throttle is in [0, 1]"}
+  brake:    {type: real, range: [0, 1], description: Nominal brake u_br, note: "CARLA VehicleControl.brake is in [0, 1]"}
+  steer:    {type: real, range: [-1, 1], description: Nominal steer, note: "CARLA VehicleControl.steer is in [-1, 1]"}
   reverse:  {type: bool, description: Reverse flag R}
 
 derived:
