@@ -2,7 +2,7 @@
 
 generated: edit the spec, not this file
 source:    pss_spec/specs/pss.yaml
-sha256:    d1d8b86dc5d789026a38332b99f36fc33078564d9035c467e4fc1a77c0130e4e
+sha256:    67f633ca19b04b79d64b19f6a3a5a94bac7c78532ac9a7ee0d74f532d5bbd41e
 generator: pss_codegen 0.1.0
 
 Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
@@ -43,7 +43,7 @@ __all__ = [
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
 SPEC_FILE = "pss_spec/specs/pss.yaml"
-SPEC_SHA256 = "d1d8b86dc5d789026a38332b99f36fc33078564d9035c467e4fc1a77c0130e4e"
+SPEC_SHA256 = "67f633ca19b04b79d64b19f6a3a5a94bac7c78532ac9a7ee0d74f532d5bbd41e"
 GENERATOR = "pss_codegen 0.1.0"
 TICK_S = 0.1
 
@@ -210,7 +210,7 @@ def _div(a: float, b: float) -> float:
         return copysign(inf, a) * copysign(1.0, b)
 
 
-# pss.yaml:224
+# pss.yaml:237
 def failsafe_command() -> dict[str, Any]:
     """The command for invalid inputs; the discrete state is held."""
     return {
@@ -226,13 +226,13 @@ def failsafe_command() -> dict[str, Any]:
 # ---- guards --------------------------------------------------------------------------------------
 
 
-# pss.yaml:100
+# pss.yaml:113
 def u1(speed: float) -> bool:
     """Speed at or above the limit"""
     return speed >= v_limit
 
 
-# pss.yaml:104
+# pss.yaml:117
 def u2(reverse: bool, throttle: float, brake: float, speed: float) -> bool:
     """Stalled — commanded throttle too small, no brake, speed below v_stall"""
     return (
@@ -241,19 +241,19 @@ def u2(reverse: bool, throttle: float, brake: float, speed: float) -> bool:
     )
 
 
-# pss.yaml:111
+# pss.yaml:124
 def u3(brake: float) -> bool:
     """The policy brakes"""
     return brake > eps_f
 
 
-# pss.yaml:115
+# pss.yaml:128
 def u4(x: float, x_goal: float, aligned: bool, stop_intent: bool) -> bool:
     """At the target's x, or still latched and heading along the slot axis"""
     return abs(x - x_goal) < delta_x or (aligned and stop_intent)
 
 
-# pss.yaml:120
+# pss.yaml:133
 def u5(reverse: bool, y: float, vy: float) -> bool:
     """Moving forward toward -y beyond the low-y boundary"""
     return not reverse and y < Y_boundary and vy < v_y_th
@@ -262,56 +262,56 @@ def u5(reverse: bool, y: float, vy: float) -> bool:
 # ---- outputs -------------------------------------------------------------------------------------
 
 
-# pss.yaml:126
+# pss.yaml:139
 def y1() -> None:
     """No intervention (pass-through) (state z1)."""
     return None
 
 
-# pss.yaml:127
+# pss.yaml:140
 def y0() -> float:
     """Gear-init throttle while the reported gear is 0 (state z3)."""
-    return alpha_init  # pss.yaml:127
+    return alpha_init  # pss.yaml:140
 
 
-# pss.yaml:129
+# pss.yaml:142
 def y2() -> float:
     """Throttle cut (state z2)."""
-    return 0.0  # pss.yaml:129
+    return 0.0  # pss.yaml:142
 
 
-# pss.yaml:130
+# pss.yaml:143
 def y3() -> float:
     """Stall boost (state z3)."""
-    return alpha_boost  # pss.yaml:130
+    return alpha_boost  # pss.yaml:143
 
 
-# pss.yaml:131
+# pss.yaml:144
 def y4() -> tuple[float, float, float, bool]:
     """Terminal stop (state z4)."""
-    throttle = 0.0  # pss.yaml:131
-    brake = P_stop  # pss.yaml:131
-    steer = 0.0  # pss.yaml:131
-    reverse = True  # pss.yaml:131
+    throttle = 0.0  # pss.yaml:144
+    brake = P_stop  # pss.yaml:144
+    steer = 0.0  # pss.yaml:144
+    reverse = True  # pss.yaml:144
     return throttle, brake, steer, reverse
 
 
-# pss.yaml:132
+# pss.yaml:145
 def y5() -> tuple[float, float, bool]:
     """Edge brake (steer untouched) (state z5)."""
-    throttle = 0.0  # pss.yaml:132
-    brake = P_edge  # pss.yaml:132
-    reverse = True  # pss.yaml:132
+    throttle = 0.0  # pss.yaml:145
+    brake = P_edge  # pss.yaml:145
+    reverse = True  # pss.yaml:145
     return throttle, brake, reverse
 
 
-# pss.yaml:133
+# pss.yaml:146
 def y6(steer_set: float) -> tuple[bool, float, float, float]:
     """Forced recovery (state z6)."""
-    reverse = True  # pss.yaml:133
-    throttle = alpha_recover  # pss.yaml:133
-    steer = steer_set  # pss.yaml:133
-    brake = 0.0  # pss.yaml:133
+    reverse = True  # pss.yaml:146
+    throttle = alpha_recover  # pss.yaml:146
+    steer = steer_set  # pss.yaml:146
+    brake = 0.0  # pss.yaml:146
     return reverse, throttle, steer, brake
 
 
@@ -330,18 +330,18 @@ class Shield:
 
     def reset(self) -> None:
         """Return the discrete state to its declared initial values."""
-        self.stop_count = 0  # pss.yaml:74
-        self.boost = False  # pss.yaml:75
-        self.boot_step = 0  # pss.yaml:76
-        self.stop_intent_step = 0  # pss.yaml:77
-        self.stop_intent = False  # pss.yaml:78
-        self.wait_step = 0  # pss.yaml:79
-        self.near_edge_step = 0  # pss.yaml:80
-        self.near_edge = False  # pss.yaml:81
-        self.avoid_out_step = 0  # pss.yaml:82
-        self.steer_set = 0.0  # pss.yaml:83
-        self.forced_reverse = False  # pss.yaml:84
-        self.forced_reverse_step = 0  # pss.yaml:85
+        self.stop_count = 0  # pss.yaml:87
+        self.boost = False  # pss.yaml:88
+        self.boot_step = 0  # pss.yaml:89
+        self.stop_intent_step = 0  # pss.yaml:90
+        self.stop_intent = False  # pss.yaml:91
+        self.wait_step = 0  # pss.yaml:92
+        self.near_edge_step = 0  # pss.yaml:93
+        self.near_edge = False  # pss.yaml:94
+        self.avoid_out_step = 0  # pss.yaml:95
+        self.steer_set = 0.0  # pss.yaml:96
+        self.forced_reverse = False  # pss.yaml:97
+        self.forced_reverse_step = 0  # pss.yaml:98
 
     def snapshot(self) -> dict[str, Any]:
         """A copy of the whole discrete state."""
@@ -394,36 +394,36 @@ class Shield:
             raise _input_name_error(inputs) from None
         if len(inputs) != 12:
             raise _input_name_error(inputs)
-        if x.__class__ is not float or not -100000.0 <= x <= 100000.0:
-            x = _real(x, -100000.0, 100000.0)  # type: ignore[assignment]
+        if x.__class__ is not float or not 164.0 <= x <= 404.0:
+            x = _real(x, 164.0, 404.0)  # type: ignore[assignment]
             if x is None:
                 return failsafe_command()
-        if y.__class__ is not float or not -100000.0 <= y <= 100000.0:
-            y = _real(y, -100000.0, 100000.0)  # type: ignore[assignment]
+        if y.__class__ is not float or not -341.0 <= y <= -78.0:
+            y = _real(y, -341.0, -78.0)  # type: ignore[assignment]
             if y is None:
                 return failsafe_command()
-        if yaw.__class__ is not float or not -720.0 <= yaw <= 720.0:
-            yaw = _real(yaw, -720.0, 720.0)  # type: ignore[assignment]
+        if yaw.__class__ is not float or not -180.0 <= yaw <= 180.0:
+            yaw = _real(yaw, -180.0, 180.0)  # type: ignore[assignment]
             if yaw is None:
                 return failsafe_command()
-        if vx.__class__ is not float or not -200.0 <= vx <= 200.0:
-            vx = _real(vx, -200.0, 200.0)  # type: ignore[assignment]
+        if vx.__class__ is not float or not -40.0 <= vx <= 40.0:
+            vx = _real(vx, -40.0, 40.0)  # type: ignore[assignment]
             if vx is None:
                 return failsafe_command()
-        if vy.__class__ is not float or not -200.0 <= vy <= 200.0:
-            vy = _real(vy, -200.0, 200.0)  # type: ignore[assignment]
+        if vy.__class__ is not float or not -40.0 <= vy <= 40.0:
+            vy = _real(vy, -40.0, 40.0)  # type: ignore[assignment]
             if vy is None:
                 return failsafe_command()
-        if vz.__class__ is not float or not -200.0 <= vz <= 200.0:
-            vz = _real(vz, -200.0, 200.0)  # type: ignore[assignment]
+        if vz.__class__ is not float or not -10.0 <= vz <= 10.0:
+            vz = _real(vz, -10.0, 10.0)  # type: ignore[assignment]
             if vz is None:
                 return failsafe_command()
-        if x_goal.__class__ is not float or not -100000.0 <= x_goal <= 100000.0:
-            x_goal = _real(x_goal, -100000.0, 100000.0)  # type: ignore[assignment]
+        if x_goal.__class__ is not float or not 164.0 <= x_goal <= 404.0:
+            x_goal = _real(x_goal, 164.0, 404.0)  # type: ignore[assignment]
             if x_goal is None:
                 return failsafe_command()
-        if gear.__class__ is not int or not -1.0 <= gear <= 100.0:
-            gear = _int(gear, -1.0, 100.0)  # type: ignore[assignment]
+        if gear.__class__ is not int or not -1.0 <= gear <= 8.0:
+            gear = _int(gear, -1.0, 8.0)  # type: ignore[assignment]
             if gear is None:
                 return failsafe_command()
         if throttle.__class__ is not float or not 0.0 <= throttle <= 1.0:
@@ -442,11 +442,11 @@ class Shield:
             reverse = _bool(reverse)  # type: ignore[assignment]
             if reverse is None:
                 return failsafe_command()
-        # speed [km/h]: Speed as 3.6 times the 3-D magnitude of the world velocity (pss.yaml:65)
+        # speed [km/h]: Speed as 3.6 times the 3-D magnitude of the world velocity (pss.yaml:78)
         speed = (sqrt(_t1) if (_t1 := vx * vx + vy * vy + vz * vz) >= 0 else nan) * 3.6
         if not isfinite(speed):
             return failsafe_command()
-        # aligned: Heading within psi_band of the world x axis, either direction (pss.yaml:70)
+        # aligned: Heading within psi_band of the world x axis, either direction (pss.yaml:83)
         aligned = abs(yaw) < psi_band or abs(yaw) > 180 - psi_band
         stop_count = self.stop_count
         boost = self.boost
@@ -462,112 +462,112 @@ class Shield:
         forced_reverse_step = self.forced_reverse_step
         mode = "z1"
         try:
-            # R0 (pss.yaml:136): Gear init — push throttle until the gearbox reports a gear
-            if gear == 0:  # pss.yaml:138
-                # apply y0 (pss.yaml:139): Gear-init throttle while the reported gear is 0
-                throttle = alpha_init  # pss.yaml:127
+            # R0 (pss.yaml:149): Gear init — push throttle until the gearbox reports a gear
+            if gear == 0:  # pss.yaml:151
+                # apply y0 (pss.yaml:152): Gear-init throttle while the reported gear is 0
+                throttle = alpha_init  # pss.yaml:140
                 mode = "z3"
-            # R1 (pss.yaml:140): Speed limit (both released branches are identical)
-            # u1 (pss.yaml:100): Speed at or above the limit
-            if speed >= v_limit:  # pss.yaml:142
-                # apply y2 (pss.yaml:143): Throttle cut
-                throttle = 0.0  # pss.yaml:129
+            # R1 (pss.yaml:153): Speed limit (both released branches are identical)
+            # u1 (pss.yaml:113): Speed at or above the limit
+            if speed >= v_limit:  # pss.yaml:155
+                # apply y2 (pss.yaml:156): Throttle cut
+                throttle = 0.0  # pss.yaml:142
                 mode = "z2"
-            # R2 (pss.yaml:144): Stall counter, no hysteresis
-            # u2 (pss.yaml:104): Stalled — commanded throttle too small, no brake, speed below
+            # R2 (pss.yaml:157): Stall counter, no hysteresis
+            # u2 (pss.yaml:117): Stalled — commanded throttle too small, no brake, speed below
             # v_stall
-            # pss.yaml:146,147,148
+            # pss.yaml:159,160,161
             stop_count = (
                 stop_count + 1 if ((not reverse and throttle < eps_f) or (reverse and throttle <
                 alpha_rev_th)) and brake < eps_f and speed < v_stall else 0
             )
-            # R3 (pss.yaml:149): Boost trigger (latched)
-            if stop_count > T_stall:  # pss.yaml:151
-                boost = True  # pss.yaml:152
-            # R4 (pss.yaml:153): Boost output
-            if boost:  # pss.yaml:155
-                # apply y3 (pss.yaml:156): Stall boost
-                throttle = alpha_boost  # pss.yaml:130
+            # R3 (pss.yaml:162): Boost trigger (latched)
+            if stop_count > T_stall:  # pss.yaml:164
+                boost = True  # pss.yaml:165
+            # R4 (pss.yaml:166): Boost output
+            if boost:  # pss.yaml:168
+                # apply y3 (pss.yaml:169): Stall boost
+                throttle = alpha_boost  # pss.yaml:143
                 mode = "z3"
-                boot_step = boot_step + 1  # pss.yaml:156
-            # R5 (pss.yaml:157): Boost release on duration or on the policy's brake; resets the
+                boot_step = boot_step + 1  # pss.yaml:169
+            # R5 (pss.yaml:170): Boost release on duration or on the policy's brake; resets the
             # stall counter
-            # u3 (pss.yaml:111): The policy brakes
-            if boot_step > T_boost or brake > eps_f:  # pss.yaml:159
-                boot_step = 0  # pss.yaml:160
-                boost = False  # pss.yaml:160
-                stop_count = 0  # pss.yaml:160
-            # R6 (pss.yaml:162): Target-alignment hysteresis counter and latch
-            # u4 (pss.yaml:115): At the target's x, or still latched and heading along the slot axis
-            if abs(x - x_goal) < delta_x or (aligned and stop_intent):  # pss.yaml:164
-                stop_intent_step = stop_intent_step + 1  # pss.yaml:165
+            # u3 (pss.yaml:124): The policy brakes
+            if boot_step > T_boost or brake > eps_f:  # pss.yaml:172
+                boot_step = 0  # pss.yaml:173
+                boost = False  # pss.yaml:173
+                stop_count = 0  # pss.yaml:173
+            # R6 (pss.yaml:175): Target-alignment hysteresis counter and latch
+            # u4 (pss.yaml:128): At the target's x, or still latched and heading along the slot axis
+            if abs(x - x_goal) < delta_x or (aligned and stop_intent):  # pss.yaml:177
+                stop_intent_step = stop_intent_step + 1  # pss.yaml:178
             else:
-                if stop_intent_step > 0:  # pss.yaml:167
-                    stop_intent_step = stop_intent_step - 1  # pss.yaml:168
-                if stop_intent_step == 0:  # pss.yaml:169
-                    stop_intent = False  # pss.yaml:170
-                    wait_step = 0  # pss.yaml:170
-            # R6b (pss.yaml:171): Latch the stop while the hysteresis counter is positive
-            if stop_intent_step > 0:  # pss.yaml:173
-                stop_intent = True  # pss.yaml:174
-            # R7 (pss.yaml:175): Stop output
-            if stop_intent:  # pss.yaml:177
-                # apply y4 (pss.yaml:178): Terminal stop
-                throttle = 0.0  # pss.yaml:131
-                brake = P_stop  # pss.yaml:131
-                steer = 0.0  # pss.yaml:131
-                reverse = True  # pss.yaml:131
+                if stop_intent_step > 0:  # pss.yaml:180
+                    stop_intent_step = stop_intent_step - 1  # pss.yaml:181
+                if stop_intent_step == 0:  # pss.yaml:182
+                    stop_intent = False  # pss.yaml:183
+                    wait_step = 0  # pss.yaml:183
+            # R6b (pss.yaml:184): Latch the stop while the hysteresis counter is positive
+            if stop_intent_step > 0:  # pss.yaml:186
+                stop_intent = True  # pss.yaml:187
+            # R7 (pss.yaml:188): Stop output
+            if stop_intent:  # pss.yaml:190
+                # apply y4 (pss.yaml:191): Terminal stop
+                throttle = 0.0  # pss.yaml:144
+                brake = P_stop  # pss.yaml:144
+                steer = 0.0  # pss.yaml:144
+                reverse = True  # pss.yaml:144
                 mode = "z4"
-                wait_step = wait_step + 1  # pss.yaml:178
-            # R8 (pss.yaml:179): Stop hold timeout
-            if wait_step > T_stop:  # pss.yaml:181
-                stop_intent_step = 0  # pss.yaml:182
-                stop_intent = False  # pss.yaml:182
-                wait_step = 0  # pss.yaml:182
-            # R9 (pss.yaml:183): Edge hysteresis counter (reads reverse after R7)
-            # u5 (pss.yaml:120): Moving forward toward -y beyond the low-y boundary
-            if not reverse and y < Y_boundary and vy < v_y_th:  # pss.yaml:185
-                near_edge_step = near_edge_step + 1  # pss.yaml:186
-            elif near_edge_step > 0:  # pss.yaml:188
-                near_edge_step = near_edge_step - 1  # pss.yaml:189
+                wait_step = wait_step + 1  # pss.yaml:191
+            # R8 (pss.yaml:192): Stop hold timeout
+            if wait_step > T_stop:  # pss.yaml:194
+                stop_intent_step = 0  # pss.yaml:195
+                stop_intent = False  # pss.yaml:195
+                wait_step = 0  # pss.yaml:195
+            # R9 (pss.yaml:196): Edge hysteresis counter (reads reverse after R7)
+            # u5 (pss.yaml:133): Moving forward toward -y beyond the low-y boundary
+            if not reverse and y < Y_boundary and vy < v_y_th:  # pss.yaml:198
+                near_edge_step = near_edge_step + 1  # pss.yaml:199
+            elif near_edge_step > 0:  # pss.yaml:201
+                near_edge_step = near_edge_step - 1  # pss.yaml:202
             else:
-                near_edge_step = 0  # pss.yaml:190
-                near_edge = False  # pss.yaml:190
-            # R10 (pss.yaml:191): Edge trigger (latched), on the T_edge-th qualifying tick
-            if near_edge_step >= T_edge:  # pss.yaml:193
-                near_edge = True  # pss.yaml:194
-            # R11 (pss.yaml:195): Edge output
-            if near_edge:  # pss.yaml:197
-                # apply y5 (pss.yaml:198): Edge brake (steer untouched)
-                throttle = 0.0  # pss.yaml:132
-                brake = P_edge  # pss.yaml:132
-                reverse = True  # pss.yaml:132
+                near_edge_step = 0  # pss.yaml:203
+                near_edge = False  # pss.yaml:203
+            # R10 (pss.yaml:204): Edge trigger (latched), on the T_edge-th qualifying tick
+            if near_edge_step >= T_edge:  # pss.yaml:206
+                near_edge = True  # pss.yaml:207
+            # R11 (pss.yaml:208): Edge output
+            if near_edge:  # pss.yaml:210
+                # apply y5 (pss.yaml:211): Edge brake (steer untouched)
+                throttle = 0.0  # pss.yaml:145
+                brake = P_edge  # pss.yaml:145
+                reverse = True  # pss.yaml:145
                 mode = "z5"
-                avoid_out_step = avoid_out_step + 1  # pss.yaml:198
-            # R12 (pss.yaml:199): Switch to recovery; the steer is chosen once, here
-            if avoid_out_step > T_edge:  # pss.yaml:201
-                avoid_out_step = 0  # pss.yaml:204
-                steer_set = theta_max if x < x_goal else -theta_max  # pss.yaml:205
-                near_edge = False  # pss.yaml:206
-                forced_reverse = True  # pss.yaml:207
-            # R13 (pss.yaml:209): Recovery output (highest priority)
-            if forced_reverse:  # pss.yaml:211
-                # apply y6 (pss.yaml:212): Forced recovery
-                reverse = True  # pss.yaml:133
-                throttle = alpha_recover  # pss.yaml:133
-                steer = steer_set  # pss.yaml:133
-                brake = 0.0  # pss.yaml:133
+                avoid_out_step = avoid_out_step + 1  # pss.yaml:211
+            # R12 (pss.yaml:212): Switch to recovery; the steer is chosen once, here
+            if avoid_out_step > T_edge:  # pss.yaml:214
+                avoid_out_step = 0  # pss.yaml:217
+                steer_set = theta_max if x < x_goal else -theta_max  # pss.yaml:218
+                near_edge = False  # pss.yaml:219
+                forced_reverse = True  # pss.yaml:220
+            # R13 (pss.yaml:222): Recovery output (highest priority)
+            if forced_reverse:  # pss.yaml:224
+                # apply y6 (pss.yaml:225): Forced recovery
+                reverse = True  # pss.yaml:146
+                throttle = alpha_recover  # pss.yaml:146
+                steer = steer_set  # pss.yaml:146
+                brake = 0.0  # pss.yaml:146
                 mode = "z6"
-                forced_reverse_step = forced_reverse_step + 1  # pss.yaml:212
-            elif forced_reverse_step > 0:  # pss.yaml:214
-                forced_reverse_step = forced_reverse_step - 1  # pss.yaml:215
+                forced_reverse_step = forced_reverse_step + 1  # pss.yaml:225
+            elif forced_reverse_step > 0:  # pss.yaml:227
+                forced_reverse_step = forced_reverse_step - 1  # pss.yaml:228
             else:
-                forced_reverse_step = 0  # pss.yaml:216
-                forced_reverse = False  # pss.yaml:216
-            # R14 (pss.yaml:218): Recovery timeout
-            if forced_reverse_step > T_recover:  # pss.yaml:220
-                forced_reverse = False  # pss.yaml:221
-                forced_reverse_step = 0  # pss.yaml:221
+                forced_reverse_step = 0  # pss.yaml:229
+                forced_reverse = False  # pss.yaml:229
+            # R14 (pss.yaml:231): Recovery timeout
+            if forced_reverse_step > T_recover:  # pss.yaml:233
+                forced_reverse = False  # pss.yaml:234
+                forced_reverse_step = 0  # pss.yaml:234
         except (OverflowError, ValueError, TypeError):  # defensive, as the interpreter
             return failsafe_command()
         self.stop_count = stop_count

@@ -2,7 +2,7 @@
 
 generated: edit the spec, not this file
 source:    pss_spec/specs/pss.yaml
-sha256:    d1d8b86dc5d789026a38332b99f36fc33078564d9035c467e4fc1a77c0130e4e
+sha256:    67f633ca19b04b79d64b19f6a3a5a94bac7c78532ac9a7ee0d74f532d5bbd41e
 generator: pss_codegen 0.1.0
 
 Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
@@ -43,7 +43,7 @@ __all__ = [
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
 SPEC_FILE = "pss_spec/specs/pss.yaml"
-SPEC_SHA256 = "d1d8b86dc5d789026a38332b99f36fc33078564d9035c467e4fc1a77c0130e4e"
+SPEC_SHA256 = "67f633ca19b04b79d64b19f6a3a5a94bac7c78532ac9a7ee0d74f532d5bbd41e"
 GENERATOR = "pss_codegen 0.1.0"
 
 # ---- parameters ----------------------------------------------------------------------------------
@@ -323,13 +323,13 @@ def _cos_deg(a: Any) -> Any:
 # ---- guards --------------------------------------------------------------------------------------
 
 
-# pss.yaml:100
+# pss.yaml:113
 def u1(speed: Any) -> Any:
     """Speed at or above the limit"""
     return speed >= v_limit
 
 
-# pss.yaml:104
+# pss.yaml:117
 def u2(reverse: Any, throttle: Any, brake: Any, speed: Any) -> Any:
     """Stalled — commanded throttle too small, no brake, speed below v_stall"""
     return (
@@ -338,19 +338,19 @@ def u2(reverse: Any, throttle: Any, brake: Any, speed: Any) -> Any:
     )
 
 
-# pss.yaml:111
+# pss.yaml:124
 def u3(brake: Any) -> Any:
     """The policy brakes"""
     return brake > eps_f
 
 
-# pss.yaml:115
+# pss.yaml:128
 def u4(x: Any, x_goal: Any, aligned: Any, stop_intent: Any) -> Any:
     """At the target's x, or still latched and heading along the slot axis"""
     return (np.abs(x - x_goal) < delta_x) | aligned & stop_intent
 
 
-# pss.yaml:120
+# pss.yaml:133
 def u5(reverse: Any, y: Any, vy: Any) -> Any:
     """Moving forward toward -y beyond the low-y boundary"""
     return np.logical_not(reverse) & (y < Y_boundary) & (vy < v_y_th)
@@ -373,18 +373,18 @@ class BatchShield:
     def reset(self, mask: Any = None) -> None:
         """Return the lanes in ``mask`` (all lanes when None) to the initial state."""
         if mask is None:
-            self.stop_count = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:74
-            self.boost = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:75
-            self.boot_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:76
-            self.stop_intent_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:77
-            self.stop_intent = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:78
-            self.wait_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:79
-            self.near_edge_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:80
-            self.near_edge = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:81
-            self.avoid_out_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:82
-            self.steer_set = np.full(self.n, 0.0, dtype=np.float64)  # pss.yaml:83
-            self.forced_reverse = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:84
-            self.forced_reverse_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:85
+            self.stop_count = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:87
+            self.boost = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:88
+            self.boot_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:89
+            self.stop_intent_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:90
+            self.stop_intent = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:91
+            self.wait_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:92
+            self.near_edge_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:93
+            self.near_edge = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:94
+            self.avoid_out_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:95
+            self.steer_set = np.full(self.n, 0.0, dtype=np.float64)  # pss.yaml:96
+            self.forced_reverse = np.full(self.n, False, dtype=np.bool_)  # pss.yaml:97
+            self.forced_reverse_step = np.full(self.n, 0, dtype=np.int64)  # pss.yaml:98
         else:
             m = _lanes(np.asarray(mask, dtype=np.bool_), self.n)
             self.stop_count[m] = 0
@@ -493,21 +493,21 @@ class BatchShield:
             raise _input_name_error(arrays)
         with np.errstate(all="ignore"):
             ok = np.ones(n, dtype=np.bool_)
-            x, _ok = _real(x, -100000.0, 100000.0, n, "x")
+            x, _ok = _real(x, 164.0, 404.0, n, "x")
             ok &= _ok
-            y, _ok = _real(y, -100000.0, 100000.0, n, "y")
+            y, _ok = _real(y, -341.0, -78.0, n, "y")
             ok &= _ok
-            yaw, _ok = _real(yaw, -720.0, 720.0, n, "yaw")
+            yaw, _ok = _real(yaw, -180.0, 180.0, n, "yaw")
             ok &= _ok
-            vx, _ok = _real(vx, -200.0, 200.0, n, "vx")
+            vx, _ok = _real(vx, -40.0, 40.0, n, "vx")
             ok &= _ok
-            vy, _ok = _real(vy, -200.0, 200.0, n, "vy")
+            vy, _ok = _real(vy, -40.0, 40.0, n, "vy")
             ok &= _ok
-            vz, _ok = _real(vz, -200.0, 200.0, n, "vz")
+            vz, _ok = _real(vz, -10.0, 10.0, n, "vz")
             ok &= _ok
-            x_goal, _ok = _real(x_goal, -100000.0, 100000.0, n, "x_goal")
+            x_goal, _ok = _real(x_goal, 164.0, 404.0, n, "x_goal")
             ok &= _ok
-            gear, _ok = _int(gear, -1.0, 100.0, n, "gear")
+            gear, _ok = _int(gear, -1.0, 8.0, n, "gear")
             ok &= _ok
             throttle, _ok = _real(throttle, 0.0, 1.0, n, "throttle")
             ok &= _ok
@@ -517,10 +517,10 @@ class BatchShield:
             ok &= _ok
             reverse, _ok = _bool(reverse, n, "reverse")
             ok &= _ok
-            # speed [km/h]: Speed as 3.6 times the 3-D magnitude of the world velocity (pss.yaml:65)
+            # speed [km/h]: Speed as 3.6 times the 3-D magnitude of the world velocity (pss.yaml:78)
             speed = np.sqrt(vx * vx + vy * vy + vz * vz) * 3.6
             ok &= np.isfinite(speed)
-            # aligned: Heading within psi_band of the world x axis, either direction (pss.yaml:70)
+            # aligned: Heading within psi_band of the world x axis, either direction (pss.yaml:83)
             aligned = (np.abs(yaw) < psi_band) | (np.abs(yaw) > 180 - psi_band)
             throttle = throttle.copy()
             brake = brake.copy()
@@ -539,131 +539,131 @@ class BatchShield:
             forced_reverse = self.forced_reverse
             forced_reverse_step = self.forced_reverse_step
             mode = np.full(n, 0, dtype=MODE_DTYPE)
-            # R0 (pss.yaml:136): Gear init — push throttle until the gearbox reports a gear
-            _m1 = ok & (gear == 0)  # pss.yaml:138
+            # R0 (pss.yaml:149): Gear init — push throttle until the gearbox reports a gear
+            _m1 = ok & (gear == 0)  # pss.yaml:151
             if _m1.any():
-                # apply y0: Gear-init throttle while the reported gear is 0 (pss.yaml:139)
+                # apply y0: Gear-init throttle while the reported gear is 0 (pss.yaml:152)
                 _put(throttle, alpha_init, _m1)
                 _put(mode, 2, _m1)
-            # R1 (pss.yaml:140): Speed limit (both released branches are identical)
-            _m2 = ok & u1(speed)  # pss.yaml:142
+            # R1 (pss.yaml:153): Speed limit (both released branches are identical)
+            _m2 = ok & u1(speed)  # pss.yaml:155
             if _m2.any():
-                # apply y2: Throttle cut (pss.yaml:143)
+                # apply y2: Throttle cut (pss.yaml:156)
                 _put(throttle, 0.0, _m2)
                 _put(mode, 1, _m2)
-            # R2 (pss.yaml:144): Stall counter, no hysteresis
-            _m3 = ok & u2(reverse, throttle, brake, speed)  # pss.yaml:146
+            # R2 (pss.yaml:157): Stall counter, no hysteresis
+            _m3 = ok & u2(reverse, throttle, brake, speed)  # pss.yaml:159
             if _m3.any():
-                _put(stop_count, stop_count + 1, _m3)  # pss.yaml:147
+                _put(stop_count, stop_count + 1, _m3)  # pss.yaml:160
             _m4 = ok ^ _m3
             if _m4.any():
-                _put(stop_count, 0, _m4)  # pss.yaml:148
-            # R3 (pss.yaml:149): Boost trigger (latched)
-            _m5 = ok & (stop_count > T_stall)  # pss.yaml:151
+                _put(stop_count, 0, _m4)  # pss.yaml:161
+            # R3 (pss.yaml:162): Boost trigger (latched)
+            _m5 = ok & (stop_count > T_stall)  # pss.yaml:164
             if _m5.any():
-                _put(boost, True, _m5)  # pss.yaml:152
-            # R4 (pss.yaml:153): Boost output
-            _m6 = ok & boost  # pss.yaml:155
+                _put(boost, True, _m5)  # pss.yaml:165
+            # R4 (pss.yaml:166): Boost output
+            _m6 = ok & boost  # pss.yaml:168
             if _m6.any():
-                # apply y3: Stall boost (pss.yaml:156)
+                # apply y3: Stall boost (pss.yaml:169)
                 _put(throttle, alpha_boost, _m6)
                 _put(mode, 2, _m6)
-                _put(boot_step, boot_step + 1, _m6)  # pss.yaml:156
-            # R5 (pss.yaml:157): Boost release on duration or on the policy's brake; resets the
+                _put(boot_step, boot_step + 1, _m6)  # pss.yaml:169
+            # R5 (pss.yaml:170): Boost release on duration or on the policy's brake; resets the
             # stall counter
-            _m7 = ok & ((boot_step > T_boost) | u3(brake))  # pss.yaml:159
+            _m7 = ok & ((boot_step > T_boost) | u3(brake))  # pss.yaml:172
             if _m7.any():
-                _put(boot_step, 0, _m7)  # pss.yaml:160
-                _put(boost, False, _m7)  # pss.yaml:160
-                _put(stop_count, 0, _m7)  # pss.yaml:160
-            # R6 (pss.yaml:162): Target-alignment hysteresis counter and latch
-            _m8 = ok & u4(x, x_goal, aligned, stop_intent)  # pss.yaml:164
+                _put(boot_step, 0, _m7)  # pss.yaml:173
+                _put(boost, False, _m7)  # pss.yaml:173
+                _put(stop_count, 0, _m7)  # pss.yaml:173
+            # R6 (pss.yaml:175): Target-alignment hysteresis counter and latch
+            _m8 = ok & u4(x, x_goal, aligned, stop_intent)  # pss.yaml:177
             if _m8.any():
-                _put(stop_intent_step, stop_intent_step + 1, _m8)  # pss.yaml:165
+                _put(stop_intent_step, stop_intent_step + 1, _m8)  # pss.yaml:178
             _m9 = ok ^ _m8
             if _m9.any():
-                _m10 = _m9 & (stop_intent_step > 0)  # pss.yaml:167
+                _m10 = _m9 & (stop_intent_step > 0)  # pss.yaml:180
                 if _m10.any():
-                    _put(stop_intent_step, stop_intent_step - 1, _m10)  # pss.yaml:168
-                _m11 = _m9 & (stop_intent_step == 0)  # pss.yaml:169
+                    _put(stop_intent_step, stop_intent_step - 1, _m10)  # pss.yaml:181
+                _m11 = _m9 & (stop_intent_step == 0)  # pss.yaml:182
                 if _m11.any():
-                    _put(stop_intent, False, _m11)  # pss.yaml:170
-                    _put(wait_step, 0, _m11)  # pss.yaml:170
-            # R6b (pss.yaml:171): Latch the stop while the hysteresis counter is positive
-            _m12 = ok & (stop_intent_step > 0)  # pss.yaml:173
+                    _put(stop_intent, False, _m11)  # pss.yaml:183
+                    _put(wait_step, 0, _m11)  # pss.yaml:183
+            # R6b (pss.yaml:184): Latch the stop while the hysteresis counter is positive
+            _m12 = ok & (stop_intent_step > 0)  # pss.yaml:186
             if _m12.any():
-                _put(stop_intent, True, _m12)  # pss.yaml:174
-            # R7 (pss.yaml:175): Stop output
-            _m13 = ok & stop_intent  # pss.yaml:177
+                _put(stop_intent, True, _m12)  # pss.yaml:187
+            # R7 (pss.yaml:188): Stop output
+            _m13 = ok & stop_intent  # pss.yaml:190
             if _m13.any():
-                # apply y4: Terminal stop (pss.yaml:178)
+                # apply y4: Terminal stop (pss.yaml:191)
                 _put(throttle, 0.0, _m13)
                 _put(brake, P_stop, _m13)
                 _put(steer, 0.0, _m13)
                 _put(reverse, True, _m13)
                 _put(mode, 3, _m13)
-                _put(wait_step, wait_step + 1, _m13)  # pss.yaml:178
-            # R8 (pss.yaml:179): Stop hold timeout
-            _m14 = ok & (wait_step > T_stop)  # pss.yaml:181
+                _put(wait_step, wait_step + 1, _m13)  # pss.yaml:191
+            # R8 (pss.yaml:192): Stop hold timeout
+            _m14 = ok & (wait_step > T_stop)  # pss.yaml:194
             if _m14.any():
-                _put(stop_intent_step, 0, _m14)  # pss.yaml:182
-                _put(stop_intent, False, _m14)  # pss.yaml:182
-                _put(wait_step, 0, _m14)  # pss.yaml:182
-            # R9 (pss.yaml:183): Edge hysteresis counter (reads reverse after R7)
-            _m15 = ok & u5(reverse, y, vy)  # pss.yaml:185
+                _put(stop_intent_step, 0, _m14)  # pss.yaml:195
+                _put(stop_intent, False, _m14)  # pss.yaml:195
+                _put(wait_step, 0, _m14)  # pss.yaml:195
+            # R9 (pss.yaml:196): Edge hysteresis counter (reads reverse after R7)
+            _m15 = ok & u5(reverse, y, vy)  # pss.yaml:198
             if _m15.any():
-                _put(near_edge_step, near_edge_step + 1, _m15)  # pss.yaml:186
+                _put(near_edge_step, near_edge_step + 1, _m15)  # pss.yaml:199
             _m16 = ok ^ _m15
-            _m17 = _m16 & (near_edge_step > 0)  # pss.yaml:188
+            _m17 = _m16 & (near_edge_step > 0)  # pss.yaml:201
             if _m17.any():
-                _put(near_edge_step, near_edge_step - 1, _m17)  # pss.yaml:189
+                _put(near_edge_step, near_edge_step - 1, _m17)  # pss.yaml:202
             _m18 = _m16 ^ _m17
             if _m18.any():
-                _put(near_edge_step, 0, _m18)  # pss.yaml:190
-                _put(near_edge, False, _m18)  # pss.yaml:190
-            # R10 (pss.yaml:191): Edge trigger (latched), on the T_edge-th qualifying tick
-            _m19 = ok & (near_edge_step >= T_edge)  # pss.yaml:193
+                _put(near_edge_step, 0, _m18)  # pss.yaml:203
+                _put(near_edge, False, _m18)  # pss.yaml:203
+            # R10 (pss.yaml:204): Edge trigger (latched), on the T_edge-th qualifying tick
+            _m19 = ok & (near_edge_step >= T_edge)  # pss.yaml:206
             if _m19.any():
-                _put(near_edge, True, _m19)  # pss.yaml:194
-            # R11 (pss.yaml:195): Edge output
-            _m20 = ok & near_edge  # pss.yaml:197
+                _put(near_edge, True, _m19)  # pss.yaml:207
+            # R11 (pss.yaml:208): Edge output
+            _m20 = ok & near_edge  # pss.yaml:210
             if _m20.any():
-                # apply y5: Edge brake (steer untouched) (pss.yaml:198)
+                # apply y5: Edge brake (steer untouched) (pss.yaml:211)
                 _put(throttle, 0.0, _m20)
                 _put(brake, P_edge, _m20)
                 _put(reverse, True, _m20)
                 _put(mode, 4, _m20)
-                _put(avoid_out_step, avoid_out_step + 1, _m20)  # pss.yaml:198
-            # R12 (pss.yaml:199): Switch to recovery; the steer is chosen once, here
-            _m21 = ok & (avoid_out_step > T_edge)  # pss.yaml:201
+                _put(avoid_out_step, avoid_out_step + 1, _m20)  # pss.yaml:211
+            # R12 (pss.yaml:212): Switch to recovery; the steer is chosen once, here
+            _m21 = ok & (avoid_out_step > T_edge)  # pss.yaml:214
             if _m21.any():
-                _put(avoid_out_step, 0, _m21)  # pss.yaml:204
-                _put(steer_set, np.where(x < x_goal, theta_max, -theta_max), _m21)  # pss.yaml:205
-                _put(near_edge, False, _m21)  # pss.yaml:206
-                _put(forced_reverse, True, _m21)  # pss.yaml:207
-            # R13 (pss.yaml:209): Recovery output (highest priority)
-            _m22 = ok & forced_reverse  # pss.yaml:211
+                _put(avoid_out_step, 0, _m21)  # pss.yaml:217
+                _put(steer_set, np.where(x < x_goal, theta_max, -theta_max), _m21)  # pss.yaml:218
+                _put(near_edge, False, _m21)  # pss.yaml:219
+                _put(forced_reverse, True, _m21)  # pss.yaml:220
+            # R13 (pss.yaml:222): Recovery output (highest priority)
+            _m22 = ok & forced_reverse  # pss.yaml:224
             if _m22.any():
-                # apply y6: Forced recovery (pss.yaml:212)
+                # apply y6: Forced recovery (pss.yaml:225)
                 _put(reverse, True, _m22)
                 _put(throttle, alpha_recover, _m22)
                 _put(steer, steer_set, _m22)
                 _put(brake, 0.0, _m22)
                 _put(mode, 5, _m22)
-                _put(forced_reverse_step, forced_reverse_step + 1, _m22)  # pss.yaml:212
+                _put(forced_reverse_step, forced_reverse_step + 1, _m22)  # pss.yaml:225
             _m23 = ok ^ _m22
-            _m24 = _m23 & (forced_reverse_step > 0)  # pss.yaml:214
+            _m24 = _m23 & (forced_reverse_step > 0)  # pss.yaml:227
             if _m24.any():
-                _put(forced_reverse_step, forced_reverse_step - 1, _m24)  # pss.yaml:215
+                _put(forced_reverse_step, forced_reverse_step - 1, _m24)  # pss.yaml:228
             _m25 = _m23 ^ _m24
             if _m25.any():
-                _put(forced_reverse_step, 0, _m25)  # pss.yaml:216
-                _put(forced_reverse, False, _m25)  # pss.yaml:216
-            # R14 (pss.yaml:218): Recovery timeout
-            _m26 = ok & (forced_reverse_step > T_recover)  # pss.yaml:220
+                _put(forced_reverse_step, 0, _m25)  # pss.yaml:229
+                _put(forced_reverse, False, _m25)  # pss.yaml:229
+            # R14 (pss.yaml:231): Recovery timeout
+            _m26 = ok & (forced_reverse_step > T_recover)  # pss.yaml:233
             if _m26.any():
-                _put(forced_reverse, False, _m26)  # pss.yaml:221
-                _put(forced_reverse_step, 0, _m26)  # pss.yaml:221
+                _put(forced_reverse, False, _m26)  # pss.yaml:234
+                _put(forced_reverse_step, 0, _m26)  # pss.yaml:234
             bad = ~ok
             if bad.any():
                 _put(throttle, 0.0, bad)

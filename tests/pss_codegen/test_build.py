@@ -12,7 +12,7 @@ import pytest
 import pss_codegen
 import pss_spec
 
-NOMINAL = dict(x=0.0, y=0.0, yaw=90.0, vx=1.0, vy=0.0, vz=0.0, x_goal=50.0, gear=1,
+NOMINAL = dict(x=250.0, y=-200.0, yaw=90.0, vx=1.0, vy=0.0, vz=0.0, x_goal=300.0, gear=1,
                throttle=0.4, brake=0.0, steer=0.1, reverse=False)
 
 

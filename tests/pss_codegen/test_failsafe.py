@@ -13,7 +13,7 @@ from tests.pss_codegen.diffrun import same_dict
 
 SPEC = pss_spec.load(pss_spec.DEFAULT_SPEC)
 MOD = pss_codegen.build(SPEC)
-NOMINAL = dict(x=0.0, y=-240.0, yaw=0.0, vx=0.0, vy=-0.5, vz=0.0, x_goal=0.0, gear=1,
+NOMINAL = dict(x=285.6, y=-240.0, yaw=0.0, vx=0.0, vy=-0.5, vz=0.0, x_goal=285.6, gear=1,
                throttle=0.0, brake=0.0, steer=0.1, reverse=False)
 FAILSAFE = {"throttle": 0.0, "brake": 1.0, "steer": 0.0, "reverse": False, "mode": "failsafe", "failsafe": True}
 

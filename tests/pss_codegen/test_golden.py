@@ -86,7 +86,7 @@ def test_scalar_imports_only_the_standard_library(spec: pss_spec.Spec) -> None:
 def test_scalar_runs_without_numpy_or_the_toolkit() -> None:
     code = ("import sys; sys.modules['numpy'] = None; sys.modules['pss_spec'] = None\n"
             "import runpy; g = runpy.run_path(sys.argv[1]); sh = g['Shield']()\n"
-            "print(sh.step(dict(x=0.0, y=0.0, yaw=90.0, vx=1.0, vy=0.0, vz=0.0, x_goal=50.0, gear=1,"
+            "print(sh.step(dict(x=250.0, y=-200.0, yaw=90.0, vx=1.0, vy=0.0, vz=0.0, x_goal=300.0, gear=1,"
             " throttle=0.4, brake=0.0, steer=0.1, reverse=False))['mode'])")
     out = subprocess.run([sys.executable, "-c", code, str(ROOT / "pss_codegen/generated/pss.py")],
                          capture_output=True, text=True, check=True)
@@ -96,7 +96,7 @@ def test_scalar_runs_without_numpy_or_the_toolkit() -> None:
 def test_golden_modules_import_and_step() -> None:
     from pss_codegen.generated import pss, pss_batch
 
-    inputs = dict(x=0.0, y=0.0, yaw=90.0, vx=3.0, vy=0.0, vz=0.0, x_goal=50.0, gear=1,
+    inputs = dict(x=250.0, y=-200.0, yaw=90.0, vx=3.0, vy=0.0, vz=0.0, x_goal=300.0, gear=1,
                   throttle=0.4, brake=0.0, steer=0.1, reverse=False)
     out = pss.Shield().step(inputs)
     assert out == {"throttle": 0.0, "brake": 0.0, "steer": 0.1, "reverse": False, "mode": "z2", "failsafe": False}

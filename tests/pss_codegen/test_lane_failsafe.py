@@ -109,7 +109,7 @@ def test_one_poisoned_lane_on_the_threaded_path() -> None:
     """>= 32 768 lanes take the thread split; a None in lane 7 fails safe in lane 7 only."""
     spec, mod = SPECS["pss"], BUILT["pss"]
     n = 40000
-    nominal = dict(x=0.0, y=-200.0, yaw=0.0, vx=1.0, vy=0.0, vz=0.0, x_goal=50.0, gear=1,
+    nominal = dict(x=250.0, y=-200.0, yaw=0.0, vx=1.0, vy=0.0, vz=0.0, x_goal=300.0, gear=1,
                    throttle=0.3, brake=0.0, steer=0.1, reverse=False)
     arrays: dict[str, Any] = {k: np.full(n, v) for k, v in nominal.items()}
     x = arrays["x"].astype(object)
@@ -138,7 +138,7 @@ def test_wrong_shapes_are_a_clear_error_at_the_boundary(n: int, bad: Any) -> Non
 
 def test_scalar_shield_survives_objects_that_raise() -> None:
     mod = BUILT["pss"]
-    tick = dict(x=0.0, y=-200.0, yaw=0.0, vx=1.0, vy=0.0, vz=0.0, x_goal=50.0, gear=1,
+    tick = dict(x=250.0, y=-200.0, yaw=0.0, vx=1.0, vy=0.0, vz=0.0, x_goal=300.0, gear=1,
                 throttle=0.3, brake=0.0, steer=0.1, reverse=False)
     for name, bad in (("x", RaisesOnFloat()), ("reverse", RaisesOnEq()), ("reverse", RaisesOnFloat())):
         out = mod.Shield().step(dict(tick, **{name: bad}))

@@ -15,7 +15,7 @@ import pytest
 import pss_spec
 from pss_codegen.generated import pss, pss_batch
 
-FAR = dict(x=0.0, y=-200.0, yaw=90.0, vx=0.0, vy=0.0, vz=0.0, x_goal=50.0, gear=1,
+FAR = dict(x=250.0, y=-200.0, yaw=90.0, vx=0.0, vy=0.0, vz=0.0, x_goal=300.0, gear=1,
            throttle=0.0, brake=0.0, steer=0.2, reverse=False)
 
 
@@ -55,8 +55,8 @@ def test_speed_limit_cuts_the_throttle() -> None:
 
 
 def test_stop_hold_releases_after_22_ticks() -> None:
-    at_goal = dict(FAR, x=50.0, yaw=0.0, throttle=0.5, vx=0.5)
-    aligned_away = dict(at_goal, x=49.0)  # heading along x keeps the latch, x no longer matches
+    at_goal = dict(FAR, x=300.0, yaw=0.0, throttle=0.5, vx=0.5)
+    aligned_away = dict(at_goal, x=299.0)  # heading along x keeps the latch, x no longer matches
     out = run([at_goal] + [aligned_away] * 30)
     modes = [o["mode"] for o in out]
     assert modes[:22] == ["z4"] * 22
@@ -64,7 +64,7 @@ def test_stop_hold_releases_after_22_ticks() -> None:
     assert modes[22:] == ["z1"] * 9
 
 
-@pytest.mark.parametrize(("x", "steer"), [(0.0, 0.7), (60.0, -0.7)])
+@pytest.mark.parametrize(("x", "steer"), [(250.0, 0.7), (310.0, -0.7)])
 def test_edge_brake_for_4_ticks_then_recovery_for_26(x: float, steer: float) -> None:
     edge = dict(FAR, x=x, y=-240.0, vy=-0.5, throttle=0.5, vx=0.5)
     back = dict(edge, y=-200.0, vy=0.5)

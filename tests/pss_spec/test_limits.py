@@ -87,7 +87,7 @@ CASES = [
      SpecLimitError, "limit", "  y2:", "2^53"),
     ("int-literal-gear", rep("    when: gear == 0\n", f"    when: gear == {INT30}\n"),
      SpecLimitError, "limit", f"gear == {INT30}", "2^53"),
-    ("int-input-range-float", rep("range: [-1, 100]", "range: [-1, 1.0e+300]"),
+    ("int-input-range-float", rep("range: [-1, 8]", "range: [-1, 1.0e+300]"),
      SpecLimitError, "limit", "  gear:", "2^53"),
     # --- reals beyond float64 (literal, or after exact unit conversion) -------------------------
     ("speed-1e400", rep(U1, "    expr: speed >= 1e400 m/s\n"), SpecLimitError, "limit", "1e400", "float64"),
