@@ -49,7 +49,8 @@ from . import limits, solver
 from .show import show
 from .vec import VecEval, number_statements
 
-__all__ = ["Abstraction", "InputClass", "SymTick", "Unsupported", "abstract"]
+__all__ = ["Abstraction", "InputClass", "SymTick", "Unsupported", "abstract", "class_inputs", "failsafe_inputs",
+           "failsafe_truths"]
 
 FALSE, TRUE = 0, 1
 
@@ -441,6 +442,25 @@ class SymTick(ExprVisitor[Value], StmtVisitor[int]):
     def prop_term(self, e: Expr) -> int:
         return self.to_bool(self.visit(e))
 
+    def failsafe_prop_term(self, e: Expr) -> int:
+        """A property's term on a **fail-safe tick** (an input NaN, infinite or outside its range):
+        the state is held (variables and ``pre(v)`` are the pre-tick state), the outputs are the
+        fail-safe command, the mode is the fail-safe mode. Its input atoms are left free: the
+        tick's inputs are invalid, so nothing constrains them (see :func:`failsafe_truths`).
+        Call after :meth:`execute`."""
+        saved = (self.state, self.cmd, self.mode, self.prop_ctx)
+        try:
+            self.state = dict(self.pre)
+            cmd = dict(self.cmd)
+            for a in self.spec.failsafe.assigns:
+                cmd[a.target] = self.visit(a.expr)
+            self.cmd = cmd
+            self.mode = [(TRUE, ("k", self.spec.failsafe.mode))]
+            self.prop_ctx = True
+            return self.prop_term(e)
+        finally:
+            self.state, self.cmd, self.mode, self.prop_ctx = saved
+
     def value_domain(self, var: str, init: Any) -> list[Any]:
         """The constants a value variable can hold (init first)."""
         dom = [init]
@@ -797,6 +817,66 @@ def _mismatched(sym: SymTick, feats: list[int], want: dict[int, bool], rep: dict
     idx = list(want)
     got = eval_terms(sym, [feats[i] for i in idx], full)[0]
     return {i for g, i in zip(got, idx, strict=True) if bool(g) != want[i]}
+
+
+def failsafe_inputs(spec: Spec) -> dict[str, float | int | bool]:
+    """The representative of the fail-safe class: every input at its default, the first numeric
+    input just outside its range (by its range's width, at least 1), so the tick is a fail-safe
+    tick in every runtime."""
+    out = {i.name: _default(spec, i.name) for i in spec.inputs}
+    for i in spec.inputs:
+        if i.type != BOOL and i.range is not None:
+            lo, hi = i.range
+            bad = hi + max(1.0, hi - lo)
+            out[i.name] = int(bad) if i.type.base == "int" else float(bad)
+            break
+    return out
+
+
+def class_inputs(ab: Abstraction, c: int) -> dict[str, float | int | bool]:
+    """The inputs of class ``c``; ``c == len(ab.classes)`` is the fail-safe class."""
+    return dict(ab.classes[c].inputs) if c < len(ab.classes) else failsafe_inputs(ab.spec)
+
+
+def failsafe_truths(spec: Spec, e: Expr, state: Mapping[str, Any]) -> set[bool]:
+    """The values property ``e`` can take on a fail-safe tick from ``state`` (held): one per
+    valuation of the input atoms it reads there (its inputs are invalid, so each atom is free).
+    ``{True}``: holds whatever the inputs were; ``{False}``: fails whatever they were."""
+    sym = SymTick(spec)
+    sym.execute()
+    t = sym.failsafe_prop_term(e)
+    from .sigma import state_eval
+    env = {k: np.array([v]) for k, v in state.items()}
+    atoms = sorted(_atoms_of(sym, t))
+    if len(atoms) > limits.MAX_FAILSAFE_ATOMS:
+        raise Unsupported(f"'{show(e)}' reads {len(atoms)} input atoms on a fail-safe tick "
+                          f"(more than {limits.MAX_FAILSAFE_ATOMS})")
+    preds = {x: bool(np.asarray(state_eval(spec, n[1], env)).reshape(-1)[0])
+             for x, n in enumerate(sym.terms.nodes) if n[0] == "s"}
+    return {_eval_term(sym, t, {**preds, **{-1 - a: v for a, v in zip(atoms, vals, strict=True)}})
+            for vals in itertools.product((False, True), repeat=len(atoms))}
+
+
+def _eval_term(sym: SymTick, t: int, env: dict[int, bool]) -> bool:
+    """A term's value: state predicates by node id, atom k at key -1 - k."""
+    memo: dict[int, bool] = {}
+
+    def go(x: int) -> bool:
+        if x not in memo:
+            n = sym.terms.nodes[x]
+            if n[0] == "c":
+                memo[x] = bool(n[1])
+            elif n[0] == "a":
+                memo[x] = env[-1 - int(n[1])]
+            elif n[0] == "s":
+                memo[x] = env[x]
+            elif n[0] == "not":
+                memo[x] = not go(int(n[1]))
+            else:
+                memo[x] = go(int(n[1])) and go(int(n[2]))
+        return memo[x]
+
+    return go(t)
 
 
 def statements(spec: Spec) -> list[tuple[Stmt, str]]:

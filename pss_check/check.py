@@ -266,12 +266,14 @@ def _undecided(exact: ExactGraph) -> str:
 def _property_finding(spec: Spec, p: Any, v: Verdict) -> Finding:
     sev = "error" if v.is_error else "note"
     exp = f" (expected {p.expect})" if p.expect else ""
-    msg = f"property {p.id} ({p.kind}) {v.verdict}{exp}"
+    assume = " [assumes valid inputs: no fail-safe tick]" if p.assumes_valid_inputs else ""
+    msg = f"property {p.id} ({p.kind}) {v.verdict}{exp}{assume}"
     if p.description:
         msg += f": {p.description}"
     det = [v.detail] + ([f"tags: {', '.join(v.tags)}"] if v.tags else []) + trace_table(spec, v.trace)
     return Finding(sev if v.verdict != "unknown" else "warning", "property", msg, p.loc, det,
-                   {"id": p.id, "verdict": v.verdict, "expect": p.expect, "ticks": len(v.trace), "tags": v.tags})
+                   {"id": p.id, "verdict": v.verdict, "expect": p.expect, "assume": p.assume, "ticks": len(v.trace),
+                    "tags": v.tags})
 
 
 def _stmt_loc(s: Any) -> Loc:

@@ -30,7 +30,7 @@ from . import limits
 from .abstract import Abstraction
 from .explore import _explore
 from .props import Verdict, response_search
-from .sigma import SigmaEngine
+from .sigma import SigmaEngine, failsafe_ids
 
 __all__ = ["Compositional", "compositional", "response_check"]
 
@@ -65,7 +65,7 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
                   max_product: int = limits.COMPOSITIONAL_MAX_PRODUCT) -> Compositional:
     spec = ab.spec
     resp = {pid[: -len("/trigger")] for pid, _e in props if pid.endswith("/trigger")}
-    eng = SigmaEngine(ab, props, resp)
+    eng = SigmaEngine(ab, props, resp, failsafe_ids(spec, props))
     vars_ = eng.var_names
     vset = set(vars_)
     pred_vars = [_names(k, vset) for k in eng.pred_keys]
@@ -189,10 +189,14 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
         has_def = (mode == z_def).any(axis=1)
         for ci in range(len(comps)):
             default_rows[ci][ii[has_def, ci]] = True
+        fsv = eng.evaluate_failsafe(bits) if eng.fs_props else {}
         for pid in plain:
             tv: np.ndarray = memo[term[pid]]
             violable[pid] |= bool((~tv).any())
             sat[pid] |= bool(tv.any())
+            if pid in fsv:  # the fail-safe tick from a state with this sigma (state held)
+                violable[pid] |= bool((~fsv[pid]).any())
+                sat[pid] |= bool(fsv[pid].any())
     out.stmt_possible, out.mode_possible, out.default_rows = stmt_possible, mode_possible, default_rows
     kinds = {p.id: p.kind for p in spec.properties}
     for pid in plain:
@@ -257,7 +261,7 @@ def response_check(ab: Abstraction, comp: Compositional, p: Any, caps: dict[str,
     cand = sorted({comp_of[v] for v in read})
     log = comp.response_log.setdefault(p.id, [])
     own = [(p.id, p.expr), (p.id + "/trigger", p.trigger)]
-    oeng = SigmaEngine(ab, own, {p.id})
+    oeng = SigmaEngine(ab, own, {p.id}, failsafe_ids(ab.spec, own))
     opred = [_names(k, vset) for k in oeng.pred_keys]
 
     def ancestors(cs: list[int]) -> set[int]:

@@ -30,14 +30,14 @@ import numpy as np
 from pss_spec.model import Property, Spec
 
 from . import limits
-from .abstract import Abstraction
+from .abstract import Abstraction, class_inputs
 from .engine import PackedResult, explore_packed
 from .engine.monitor import response_product
 from .engine.omega import omega_unsound
-from .engine.scan import Query, ScanResult, scan
+from .engine.scan import FailsafeQuery, Query, ScanResult, scan
 from .explore import monotone_counters
-from .props import Tick, Verdict, eval_on_tick, replay, response_violated
-from .sigma import SigmaEngine
+from .props import Tick, Verdict, eval_on_tick, may_hold_on_tick, replay, response_violated
+from .sigma import SigmaEngine, failsafe_ids
 
 __all__ = ["SOURCE", "ExactGraph", "state_budget"]
 
@@ -125,8 +125,9 @@ class ExactGraph:
                            f"{self.max_states} states, {self.max_bytes // 2**20} MiB)")
             return
         spec = self.ab.spec
-        eng = SigmaEngine(self.ab, [(p.id, p.expr) for p in spec.properties if p.kind != "response"], set())
-        self.hits = scan(res, eng, _queries(eng, spec), self.candidates)
+        plain = [(p.id, p.expr) for p in spec.properties if p.kind != "response"]
+        eng = SigmaEngine(self.ab, plain, set(), failsafe_ids(spec, plain))
+        self.hits = scan(res, eng, _queries(eng, spec), self.candidates, _failsafe_queries(eng, spec))
         self.unsound = omega_unsound(res, eng)
         self.res = res
 
@@ -138,7 +139,7 @@ class ExactGraph:
         return [[c for _n, c in self.res.path(n)] + [cls] for n, cls in self.hits.hits[query]]
 
     def replay(self, classes: list[int]) -> list[Tick]:
-        return replay(self.ab.spec, [dict(self.ab.classes[c].inputs) for c in classes])
+        return replay(self.ab.spec, [class_inputs(self.ab, c) for c in classes])
 
     def summary(self) -> str:
         r = self.res
@@ -182,6 +183,20 @@ def _queries(eng: SigmaEngine, spec: Spec) -> dict[str, Query]:
     return q
 
 
+def _failsafe_queries(eng: SigmaEngine, spec: Spec) -> dict[str, FailsafeQuery]:
+    """The fail-safe tick's part of each property query (properties without ``assume: valid_inputs``)."""
+    fs = {pid for pid, _t in eng.fs_props}
+    q: dict[str, FailsafeQuery] = {}
+    for p in spec.properties:
+        if p.id in fs and p.kind in ("invariant", "reachable"):
+            q[p.id] = _fs_query(p.id, p.kind == "invariant")
+    return q
+
+
+def _fs_query(pid: str, negated: bool) -> FailsafeQuery:
+    return lambda fsv: np.asarray((~fsv[pid] if negated else fsv[pid]).any(axis=1))
+
+
 def _term(t: int) -> Query:
     return lambda memo: np.asarray(memo[t])
 
@@ -211,7 +226,9 @@ def decide_property(ex: ExactGraph, p: Property) -> Verdict | None:
                        f"{r.n_transitions} transitions", tags=["exact", *ex.saturated()])
     for classes in found:
         trace = ex.replay(classes)
-        if eval_on_tick(ex.ab.spec, p.expr, trace[-1]) == (p.kind == "reachable"):
+        last = trace[-1]
+        if (may_hold_on_tick(ex.ab.spec, p.expr, last) if p.kind == "reachable"
+                else not eval_on_tick(ex.ab.spec, p.expr, last)):
             what = "refuted" if p.kind == "invariant" else "reachable"
             how = "counterexample" if p.kind == "invariant" else "witness"
             return Verdict(p, what, trace, f"shortest {how}: {len(trace)} ticks ({SOURCE}, whole graph of "
@@ -229,7 +246,9 @@ def _response(ex: ExactGraph, p: Property) -> Verdict | None:
     if mon.verdict == "truncated":
         return None
     if mon.verdict == "holds":
-        if ex.unsound:
+        if ex.unsound or not p.assumes_valid_inputs:
+            # the monitor product has no fail-safe ticks: a proof holds for valid inputs only
+            # (its refutations are real either way: runs of valid inputs are runs)
             return None
         return Verdict(p, "proved", detail=f"{SOURCE}: exhaustive over the whole graph x the response monitor "
                        f"(within {p.within} ticks), {mon.n_states} product states",

@@ -35,7 +35,7 @@ from pss_spec.model import Assign, If, Spec, Stmt
 
 from . import limits
 from .abstract import Abstraction
-from .sigma import SigmaEngine, apply_values, writer_witness
+from .sigma import SigmaEngine, apply_values, failsafe_ids, writer_witness
 from .vec import StepResult, VecEval, number_statements, step
 
 __all__ = ["Graph", "explore", "monotone_counters", "saturation_caps"]
@@ -81,6 +81,9 @@ class Graph:
     n_sigmas: int = 0
     sigma_seconds: float = 0.0
     cycles: dict[str, list[tuple[int, int]]] = field(default_factory=dict)
+    #: response id -> node x (2*trigger + expr): the combination a fail-safe tick from the node
+    #: can show (a self-loop: the state is held); only responses decided with fail-safe ticks
+    fs_combo: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_states(self) -> int:
@@ -277,8 +280,12 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
     stmts = number_statements(spec)
     var_names = [v.name for v in spec.variables]
     resp_ids = {pid[: -len("/trigger")] for pid, _e in props if pid.endswith("/trigger")}
-    eng = SigmaEngine(ab, props, resp_ids)
+    eng = SigmaEngine(ab, props, resp_ids, failsafe_ids(spec, props))
     K = eng.K
+    fs_pids = {pid for pid, _t in eng.fs_props}
+    fs_resp = sorted(r for r in resp_ids if r in fs_pids and r + "/trigger" in fs_pids)
+    fs_sig: dict[str, np.ndarray] = {r: np.zeros((0, 4), dtype=bool) for r in fs_resp}
+    fs_rows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {r: [] for r in fs_resp}
     domains: dict[str, list[Any]] = {}
     for var0 in spec.variables:
         if var0.type == BOOL:
@@ -384,6 +391,10 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
                 raise OverflowError("too many guarded values to key the class groups")
             combos = {r: (2 * memo[prop_term[r + "/trigger"]].astype(np.int64)
                           + memo[prop_term[r]].astype(np.int64)) for r in resp_ids}
+            fsv = eng.evaluate_failsafe(b) if eng.fs_props else {}
+            for r in fs_resp:
+                k4 = 2 * fsv[r + "/trigger"].astype(np.int64) + fsv[r].astype(np.int64)
+                fs_sig[r] = np.concatenate([fs_sig[r], np.stack([(k4 == k).any(axis=1) for k in range(4)], axis=1)])
             for i in range(ns):
                 _u, first, inv = np.unique(gk[i], return_index=True, return_inverse=True)
                 G = len(first)
@@ -405,7 +416,11 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
                 t = memo[prop_term[pid]]
                 for suf, hit in (("/false", ~t), ("/true", t)):
                     anyh = hit.any(axis=1)
-                    prop_first[pid + suf].append(np.where(anyh, np.argmax(hit, axis=1), -1))
+                    fst = np.where(anyh, np.argmax(hit, axis=1), -1)
+                    if pid in fsv:  # no valid class: the fail-safe class K, if it hits
+                        fs_hit = (~fsv[pid] if suf == "/false" else fsv[pid]).any(axis=1)
+                        fst = np.where(~anyh & fs_hit, K, fst)
+                    prop_first[pid + suf].append(fst)
             for sid in np.nonzero(stmt_node < 0)[0]:
                 pc = memo[eng.pcs[sid]]
                 anyp = pc.any(axis=1)
@@ -521,6 +536,8 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
                 add_sigmas(bits[na], fr[na], {k: a[na] for k, a in env.items()})
             sid = ids_u[inv.reshape(-1)]
             sig_list.append(sid)
+            for r in fs_resp:
+                fs_rows[r].append((fr, fs_sig[r][sid]))
             gs = np.asarray(g_start, dtype=np.int64)[sid]
             gc = np.asarray(g_count, dtype=np.int64)[sid]
             rows_src_local = np.repeat(np.arange(len(fr)), gc)
@@ -642,6 +659,11 @@ def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, cap
                             for v, x in inc_omega.items()},
               omega_unsound=sorted(set(omega_unsound)), seconds=time.perf_counter() - t0,
               truncated=truncated, n_sigmas=len(sig_rep), sigma_seconds=t_sigma)
+    for r in fs_resp:
+        fc = np.zeros((g.n_states, 4), dtype=bool)
+        for fr_, rows_ in fs_rows[r]:
+            np.logical_or.at(fc, fr_, rows_)
+        g.fs_combo[r] = fc
     return g
 
 

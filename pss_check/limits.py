@@ -61,6 +61,8 @@ The other limits:
                                            :data:`pss_check.solver.timeout_ms_default`
 ``ENUMERATE_MAX_CLASSES``      100 000     input classes enumerated at most (solver.enumerate_classes)
 ``MAX_ANGLE_COMBOS``           64          angle combinations tried for a class with sin/cos (abstract)
+``MAX_FAILSAFE_ATOMS``         12          input atoms a property may read on a fail-safe tick (each free:
+                                           2^n valuations; abstract, sigma)
 ``CHUNK_ROWS``                 1 000 000   (state, class) rows stepped at once by the exploration
 ``SIGMA_CHUNK_CELLS``          150 000     rows x classes of one state-predicate chunk (explore)
 ``PRODUCT_CHUNK_CELLS``        100 000     product rows x classes evaluated at once (compose.compositional)
@@ -94,6 +96,7 @@ __all__ = [
     "LIVENESS_MAX_CLASSES",
     "MAX_ANGLE_COMBOS",
     "MAX_CAP",
+    "MAX_FAILSAFE_ATOMS",
     "PRODUCT_CHUNK_CELLS",
     "REPLAY_TICKS",
     "RESPONSE_CANDIDATES",
@@ -126,6 +129,7 @@ REPLAY_TICKS = 200
 TIMEOUT_MS = 10_000
 ENUMERATE_MAX_CLASSES = 100_000
 MAX_ANGLE_COMBOS = 64
+MAX_FAILSAFE_ATOMS = 12
 CHUNK_ROWS = 1_000_000
 SIGMA_CHUNK_CELLS = 150_000
 PRODUCT_CHUNK_CELLS = 100_000

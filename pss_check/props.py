@@ -7,6 +7,13 @@
   obligation's remaining ticks (a trigger at tick t needs ``expr`` at some tick t..t+N),
   explored breadth-first, so the counterexample found is a shortest one.
 
+**Fail-safe ticks** (an input NaN, infinite or outside its range: the fail-safe command, the
+state held) are part of every input sequence, unless the property has ``assume: valid_inputs``.
+The fail-safe class is class ``len(ab.classes)``: a self-loop from every state, whose property
+values are those of :func:`pss_check.abstract.failsafe_truths` (its input atoms free). On such
+a tick an invariant must hold for every value of them, a reachable property / response trigger
+holds if it can, a response's ``expr`` only if it must (:func:`eval_on_tick`, :func:`may_hold_on_tick`).
+
 Every counterexample is replayed through the reference interpreter (or the generated Shield
 when it exists) and re-evaluated; one that does not reproduce (possible only through a
 saturated counter, see :mod:`pss_check.explore`) becomes ``unknown``.
@@ -24,11 +31,12 @@ from pss_spec.interp import Interpreter
 from pss_spec.model import Property, Spec
 
 from . import limits
-from .abstract import Abstraction
+from .abstract import Abstraction, class_inputs, failsafe_truths
 from .explore import Graph, monotone_counters
 from .vec import VecEval
 
-__all__ = ["Tick", "Verdict", "check_property", "eval_on_tick", "replay", "response_search", "response_violated"]
+__all__ = ["Tick", "Verdict", "check_property", "eval_on_tick", "may_hold_on_tick", "replay", "response_search",
+           "response_violated"]
 
 
 @dataclass
@@ -82,6 +90,10 @@ def replay(spec: Spec, inputs: list[dict[str, Any]]) -> list[Tick]:
 
 
 def eval_on_tick(spec: Spec, e: Any, t: Tick) -> bool:
+    """``e`` on a replayed tick; on a fail-safe tick: whether it holds whatever its (invalid)
+    inputs were."""
+    if t.outputs.get("failsafe"):
+        return failsafe_truths(spec, e, t.before) == {True}
     arr = {k: np.array([v]) for k, v in t.inputs.items()}
     ev = VecEval(spec, inputs=arr)
     ev.state = {k: np.array([v]) for k, v in t.after.items()}
@@ -91,8 +103,15 @@ def eval_on_tick(spec: Spec, e: Any, t: Tick) -> bool:
     return bool(np.asarray(ev.visit(e)).reshape(-1)[0])
 
 
+def may_hold_on_tick(spec: Spec, e: Any, t: Tick) -> bool:
+    """``e`` on a replayed tick; on a fail-safe tick: whether it holds for some value of its inputs."""
+    if t.outputs.get("failsafe"):
+        return True in failsafe_truths(spec, e, t.before)
+    return eval_on_tick(spec, e, t)
+
+
 def _trace_inputs(g: Graph, ab: Abstraction, steps: list[tuple[int, int]]) -> list[dict[str, Any]]:
-    return [dict(ab.classes[c].inputs) for _n, c in steps]
+    return [class_inputs(ab, c) for _n, c in steps]
 
 
 def _tags(g: Graph, nodes: list[int]) -> list[str]:
@@ -140,7 +159,7 @@ def _confirm(g: Graph, ab: Abstraction, p: Property, steps: list[tuple[int, int]
     if p.kind == "invariant":
         ok = not eval_on_tick(spec, p.expr, last)
     elif p.kind == "reachable":
-        ok = eval_on_tick(spec, p.expr, last)
+        ok = may_hold_on_tick(spec, p.expr, last)
     else:
         ok = response_violated(spec, p, trace)
     tags = _tags(g, [n for n, _c in steps])
@@ -152,13 +171,16 @@ def _confirm(g: Graph, ab: Abstraction, p: Property, steps: list[tuple[int, int]
 
 
 def response_violated(spec: Spec, p: Property, trace: list[Tick]) -> bool:
-    """Whether the ticks of ``trace`` (from reset) violate the response ``p`` (fail-safe ticks skipped)."""
+    """Whether the ticks of ``trace`` (from reset) violate the response ``p``. Fail-safe ticks
+    count (a trigger that may hold there triggers; ``expr`` must hold whatever the inputs); with
+    ``assume: valid_inputs`` they are skipped (they hold the state, so the other ticks form a run
+    of valid inputs, which is what the assumption claims)."""
     pend: int | None = None
     for t in trace:
-        if t.outputs.get("failsafe"):
+        if t.outputs.get("failsafe") and p.assumes_valid_inputs:
             continue
         ex = eval_on_tick(spec, p.expr, t)
-        tr = eval_on_tick(spec, p.trigger, t)
+        tr = may_hold_on_tick(spec, p.trigger, t)
         if ex:
             pend = None
         elif pend is not None:
@@ -183,6 +205,8 @@ def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = li
     graph from :mod:`pss_check.compose`, some may not). A violation of at most ``min_len`` ticks
     is known to be spurious (the exact search excluded it) and is not replayed."""
     combo = g.combo_cls[p.id]  # group x 4
+    fs = g.fs_combo.get(p.id)  # node x 4, absent: no fail-safe ticks (assume: valid_inputs)
+    K = len(ab.classes)
     N = p.within
     n = g.n_states
     M = N + 1
@@ -207,6 +231,11 @@ def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = li
         rr = r[rep]
         cc = combo[g.grp[eidx]]  # rows x 4
         nxt_l, src_l, e_l, c_l = [], [], [], []
+        if fs is not None:  # the fail-safe self-loop of every frontier node: edge -1 - node
+            rep = np.concatenate([rep, np.arange(len(frontier))])
+            eidx = np.concatenate([eidx, -1 - s])
+            rr = np.concatenate([rr, r])
+            cc = np.concatenate([cc, np.where(fs[s], K, -1)])
         for k in range(4):
             tr, ex = k >> 1, k & 1
             has = cc[:, k] >= 0
@@ -218,8 +247,10 @@ def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = li
                     viols.append((int(eidx[i]), int(cc[i, k]), int(frontier[rep[i]])))
                 continue
             nr = np.zeros(len(rr), dtype=np.int64) if ex else np.where(rr > 0, rr - 1, N if tr else 0)
-            keep = has & ok_e[eidx]
-            nxt_l.append(g.dst[eidx[keep]].astype(np.int64) * M + nr[keep])
+            is_fs = eidx < 0
+            keep = has & (is_fs | ok_e[np.maximum(eidx, 0)])
+            dst = np.where(is_fs, -1 - eidx, g.dst[np.maximum(eidx, 0)])
+            nxt_l.append(dst[keep].astype(np.int64) * M + nr[keep])
             src_l.append(frontier[rep[keep]])
             e_l.append(eidx[keep])
             c_l.append(cc[keep, k])
@@ -245,11 +276,14 @@ def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = li
         return Verdict(p, "unknown", detail=f"a violation of {level} ticks on an over-approximation, excluded by "
                        "the exact search", tags=_global_tags(g))
     last: Verdict | None = None
+    def src_of(e: int) -> int:
+        return -1 - e if e < 0 else int(g.src[e])
+
     for e0, c0, node in viols:
-        steps: list[tuple[int, int]] = [(int(g.src[e0]), c0)]
+        steps: list[tuple[int, int]] = [(src_of(e0), c0)]
         while node != 0:
             e = int(pedge[node])
-            steps.append((int(g.src[e]), int(pcls[node])))
+            steps.append((src_of(e), int(pcls[node])))
             node = int(seen[node])
         steps.reverse()
         last = _confirm(g, ab, p, steps, "refuted")

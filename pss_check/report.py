@@ -46,7 +46,8 @@ def verdict_table(r: Result) -> list[str]:
     if not r.verdicts:
         return []
     rows = [("property", "kind", "verdict", "expect", "ticks")]
-    rows += [(v.prop.id, v.prop.kind, v.verdict + (" (!)" if v.is_error else ""), v.prop.expect or "-",
+    rows += [(v.prop.id, v.prop.kind + (" (valid inputs)" if v.prop.assumes_valid_inputs else ""),
+              v.verdict + (" (!)" if v.is_error else ""), v.prop.expect or "-",
               str(len(v.trace)) if v.trace else "-") for v in r.verdicts]
     widths = [max(len(row[k]) for row in rows) for k in range(5)]
     out = ["verdicts:"] + ["  " + "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
@@ -71,7 +72,7 @@ def as_json(r: Result) -> dict[str, Any]:
                       "line": f.loc.line, "col": f.loc.col, "details": f.details,
                       "data": json.loads(json.dumps(f.data, default=str))} for f in r.findings],
         "properties": [{"id": v.prop.id, "kind": v.prop.kind, "verdict": v.verdict, "expect": v.prop.expect,
-                        "line": v.prop.loc.line, "tags": v.tags, "replayed": v.replayed,
+                        "assume": v.prop.assume, "line": v.prop.loc.line, "tags": v.tags, "replayed": v.replayed,
                         "trace": [{"inputs": t.inputs, "state_before": t.before, "state_after": t.after,
                                    "outputs": t.outputs} for t in v.trace]} for v in r.verdicts],
     }

@@ -18,7 +18,7 @@ numpy backend :class:`pss_check.vec.VecEval` (:func:`state_eval`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,10 +27,23 @@ import numpy as np
 from pss_spec.expr import BOOL, Expr
 from pss_spec.model import Apply, Assign, If, Spec
 
-from .abstract import Abstraction, eval_terms
+from . import limits
+from .abstract import Abstraction, Unsupported, _atoms_of, eval_terms
 from .vec import VecEval, number_statements
 
-__all__ = ["SigmaEngine", "SigmaTables", "state_eval"]
+__all__ = ["SigmaEngine", "SigmaTables", "failsafe_ids", "state_eval"]
+
+
+def failsafe_ids(spec: Spec, props: Iterable[tuple[str, Any]]) -> set[str]:
+    """The ids of ``props`` (``P`` and ``P/trigger``) whose property is decided with fail-safe
+    ticks: every property of the spec except those with ``assume: valid_inputs``."""
+    by = {p.id: p for p in spec.properties}
+    out: set[str] = set()
+    for pid, _e in props:
+        p = by.get(pid[: -len("/trigger")] if pid.endswith("/trigger") else pid)
+        if p is not None and not p.assumes_valid_inputs:
+            out.add(pid)
+    return out
 
 
 def state_eval(spec: Spec, key: Expr, env: Mapping[str, Any]) -> Any:
@@ -55,7 +68,10 @@ class SigmaTables:
 class SigmaEngine:
     """Evaluates the symbolic tick per sigma; see the module docstring."""
 
-    def __init__(self, ab: Abstraction, props: list[tuple[str, Any]], response_ids: set[str]) -> None:
+    def __init__(self, ab: Abstraction, props: list[tuple[str, Any]], response_ids: set[str],
+                 failsafe: Iterable[str] = ()) -> None:
+        """``failsafe``: the ids in ``props`` also evaluated on the fail-safe tick
+        (:meth:`evaluate_failsafe`; see :func:`failsafe_ids`)."""
         spec = ab.spec
         sym = ab.sym
         self.ab = ab
@@ -66,6 +82,10 @@ class SigmaEngine:
         self.var_names = [v.name for v in spec.variables]
         sym.prop_ctx = True
         self.props: list[tuple[str, int]] = [(pid, sym.prop_term(e)) for pid, e in props]
+        fs_ids = set(failsafe)
+        # built before the predicates are collected: the held state's predicates are sigma's too
+        self.fs_props: list[tuple[str, int]] = [(pid, sym.failsafe_prop_term(e)) for pid, e in props
+                                                 if pid in fs_ids]
         nodes = terms.nodes
         self.pred_ids = [i for i, n in enumerate(nodes) if n[0] == "s"]
         self.pred_keys: list[Expr] = [nodes[i][1] for i in self.pred_ids]
@@ -126,6 +146,63 @@ class SigmaEngine:
             for a in spec.output_by_name[s.output].assigns:
                 self.apply_expr[(i, a.target)] = a.expr
         self.inputs = ab.input_arrays()
+        self._failsafe_setup()
+
+    # ---- the fail-safe tick ---------------------------------------------------------
+    def _failsafe_setup(self) -> None:
+        """The DAG below the fail-safe property terms; their input atoms are free: every
+        valuation of them is one column (a fail-safe tick's inputs are invalid)."""
+        nodes = self.terms.nodes
+        need: set[int] = set()
+        pure: set[int] = set()
+        stack = [t for _p, t in self.fs_props]
+        while stack:
+            t = stack.pop()
+            if t in need or t in pure or t <= 1:
+                continue
+            if self.terms.pure[t]:
+                pure.add(t)
+                continue
+            need.add(t)
+            n = nodes[t]
+            if n[0] in ("not", "and"):
+                stack.extend(int(c) for c in n[1:])
+        atoms = sorted({a for t in pure for a in _atoms_of(self.ab.sym, t)})
+        if len(atoms) > limits.MAX_FAILSAFE_ATOMS:
+            raise Unsupported(f"the properties read {len(atoms)} input atoms on a fail-safe tick "
+                              f"(more than {limits.MAX_FAILSAFE_ATOMS})")
+        V = 1 << len(atoms)
+        col = {a: ((np.arange(V) >> j) & 1).astype(bool) for j, a in enumerate(atoms)}
+        vals: dict[int, np.ndarray] = {0: np.zeros(V, bool), 1: np.ones(V, bool)}
+
+        def go(t: int) -> np.ndarray:
+            if t not in vals:
+                n = nodes[t]
+                vals[t] = col[int(n[1])] if n[0] == "a" else (~go(int(n[1])) if n[0] == "not"
+                                                                else go(int(n[1])) & go(int(n[2])))
+            return vals[t]
+
+        self.fs_pure = {t: go(t) for t in sorted(pure)}
+        self.fs_order = sorted(need)
+        self.fs_V = V
+
+    def evaluate_failsafe(self, bits: np.ndarray) -> dict[str, np.ndarray]:
+        """Each fail-safe property term as an (n_sigma x 2^atoms) boolean array: its value on a
+        fail-safe tick from a state with these predicate bits, per valuation of its input atoms."""
+        ns, V = bits.shape[0], self.fs_V
+        memo: dict[int, np.ndarray] = {0: np.zeros((ns, V), bool), 1: np.ones((ns, V), bool)}
+        nodes = self.terms.nodes
+        for t, c in self.fs_pure.items():
+            memo[t] = np.broadcast_to(c[None, :], (ns, V))
+        for t in self.fs_order:
+            n = nodes[t]
+            if n[0] == "s":
+                memo[t] = np.broadcast_to(bits[:, self.pred_pos[t]][:, None], (ns, V))
+            elif n[0] == "not":
+                memo[t] = ~memo[int(n[1])]
+            else:
+                memo[t] = memo[int(n[1])] & memo[int(n[2])]
+        return {pid: memo[t] for pid, t in self.fs_props}
 
     # ---- sigma of states ------------------------------------------------------------
     def sigma_bits(self, env: Mapping[str, np.ndarray], n: int) -> np.ndarray:

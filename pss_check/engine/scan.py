@@ -21,7 +21,7 @@ from ..sigma import SigmaEngine
 from .packed import PackedResult
 from .sigma_index import SigmaIndex
 
-__all__ = ["Query", "ScanResult", "scan"]
+__all__ = ["FailsafeQuery", "Query", "ScanResult", "scan"]
 
 #: states looked up at once (their sigma ids and hits: a few int64 arrays of this length)
 STATES_PER_CHUNK = 1 << 20
@@ -30,6 +30,10 @@ CELLS_PER_BATCH = 150_000
 
 #: a query: evaluated term DAG (term -> n_sigmas x K booleans) -> n_sigmas x K "the term holds"
 Query = Callable[[dict[int, np.ndarray]], np.ndarray]
+#: a query's fail-safe part: the fail-safe property values (id -> n_sigmas x valuations, see
+#: SigmaEngine.evaluate_failsafe) -> n_sigmas "the fail-safe tick makes the term true"; its hit
+#: is the class K = eng.K (the fail-safe class), taken only where no valid class hits
+FailsafeQuery = Callable[[dict[str, np.ndarray]], np.ndarray]
 
 
 @dataclass
@@ -39,9 +43,12 @@ class ScanResult:
     n_sigmas: int
 
 
-def scan(res: PackedResult, eng: SigmaEngine, queries: dict[str, Query], candidates: int = 1) -> ScanResult:
+def scan(res: PackedResult, eng: SigmaEngine, queries: dict[str, Query], candidates: int = 1,
+         failsafe: dict[str, FailsafeQuery] | None = None) -> ScanResult:
     """Every query's first ``candidates`` hits over all states of ``res`` (see the module doc).
-    ``eng`` must be built on ``res.ab``; its predicates decide the queries' terms."""
+    ``eng`` must be built on ``res.ab``; its predicates decide the queries' terms. ``failsafe``:
+    the queries that a fail-safe tick (class ``eng.K``) can also hit."""
+    failsafe = failsafe or {}
     index = SigmaIndex(eng, res.layout)
     first: dict[str, list[np.ndarray]] = {q: [] for q in queries}   # per sigma batch: sigma -> class (-1)
     table: dict[str, np.ndarray] = {q: np.zeros(0, dtype=np.int64) for q in queries}
@@ -52,8 +59,11 @@ def scan(res: PackedResult, eng: SigmaEngine, queries: dict[str, Query], candida
         if len(new_bits):
             for c0 in range(0, len(new_bits), step):
                 memo = eng.evaluate(new_bits[c0:c0 + step])
+                fsv = eng.evaluate_failsafe(new_bits[c0:c0 + step]) if failsafe else {}
                 for q, fn in queries.items():
                     hit = np.asarray(fn(memo), dtype=bool)
+                    if q in failsafe:
+                        hit = np.concatenate([hit, np.asarray(failsafe[q](fsv), dtype=bool)[:, None]], axis=1)
                     first[q].append(np.where(hit.any(axis=1), np.argmax(hit, axis=1), -1))
             for q in queries:
                 table[q] = np.concatenate([table[q], *first[q]])

@@ -287,6 +287,11 @@ properties:
     trigger: mode == z5
     expr: mode == z6
     within: 4 ticks
+    # Fail-safe ticks hold the edge timer and send the full fail-safe brake (P_failsafe, stronger
+    # than P_edge), so they postpone z6 by design: decided with them, this is refuted (z5 on tick 4,
+    # fail-safe ticks 5-8). The intention is the timing of the supervisor's own escalation on valid
+    # data; the invariants (edge_forces_reverse, ...) are decided with fail-safe ticks.
+    assume: valid_inputs
   # recovery_returns_nominal (pss.yaml) is left out here: under adversarial inputs gear == 0
   # (R0) or speed >= v_limit (R1) keep the mode off z1 after any recovery, which no minimal
   # change of the supervisor can prevent; recovery_ends below is its provable form.
@@ -296,6 +301,10 @@ properties:
     trigger: mode == z6 and not pre(forced_reverse)
     expr: not forced_reverse
     within: 25 ticks
+    # Fail-safe ticks hold the recovery timer (and send the fail-safe brake, not the recovery
+    # throttle), so invalid inputs can stretch a recovery without bound: refuted with them. The
+    # bound on the manoeuvre itself, recovery_bounded, is an invariant decided with fail-safe ticks.
+    assume: valid_inputs
   - id: stop_and_recovery
     kind: reachable
     description: The stop latch (z4's) and the recovery latch (z6's) active together

@@ -202,6 +202,11 @@ properties:
     trigger: mode == z5
     expr: mode == z6
     within: 4 ticks
+    # Fail-safe ticks hold the edge timer and send the full fail-safe brake (P_failsafe, stronger
+    # than P_edge), so they postpone z6 by design: decided with them, this is refuted (z5 on tick 4,
+    # fail-safe ticks 5-8). The intention is the timing of the supervisor's own escalation on valid
+    # data; the invariants (edge_forces_reverse, ...) are decided with fail-safe ticks.
+    assume: valid_inputs
   - id: boost_and_brake
     kind: reachable
     description: The boost output together with the policy's brake (reachable in pss.yaml; here S6 leaves z3 before O3)

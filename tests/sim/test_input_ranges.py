@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 import pss_spec
+from sim.batch import BatchWorld
 from sim.evaluate import EvalConfig, evaluate
 from sim.judge import Outcome
 from sim.runner import run_batch
 from sim.shield import INPUT_NAMES, ShieldAdapter
 from sim.vehicle import COMMAND_DTYPE, VehicleParams
-from sim.batch import BatchWorld
 from sim.world import load_lot
 
 SPECS = sorted(Path(pss_spec.__file__).parent.joinpath("specs").glob("*.yaml"))
