@@ -2,7 +2,7 @@
 
 generated: edit the spec, not this file
 source:    pss_spec/specs/pss.yaml
-sha256:    67f633ca19b04b79d64b19f6a3a5a94bac7c78532ac9a7ee0d74f532d5bbd41e
+sha256:    e49784d8ed6e9f545fac42aa960ec1544bd063de04ee0cebad09d8632bed3ef6
 generator: pss_codegen 0.1.0
 
 Discrete-time (10 Hz) output supervisor of the end-to-end parking policy: states z1-z6, guards
@@ -43,7 +43,7 @@ __all__ = [
 SPEC_NAME = "pss_released"
 SPEC_VERSION = "1.0.0"
 SPEC_FILE = "pss_spec/specs/pss.yaml"
-SPEC_SHA256 = "67f633ca19b04b79d64b19f6a3a5a94bac7c78532ac9a7ee0d74f532d5bbd41e"
+SPEC_SHA256 = "e49784d8ed6e9f545fac42aa960ec1544bd063de04ee0cebad09d8632bed3ef6"
 GENERATOR = "pss_codegen 0.1.0"
 
 # ---- parameters ----------------------------------------------------------------------------------
