@@ -76,11 +76,15 @@ def test_the_mirror_a_fix_is_reported_fixed_and_is_not_an_error() -> None:
     assert {k for k in fixed if k.startswith("overlap:")} and all("R_fast" in k for k in fixed - {
         "property:edge_forces_reverse", "property:stop_output"})
     improved = {n.key: (o.evidence["ticks"], n.evidence["ticks"]) for o, n in c.improved}
-    # speed_limit: 8 ticks again; recovery_returns_nominal: same 35 ticks without R_fast firing
-    assert improved == {"property:speed_limit": (1, 8), "property:recovery_returns_nominal": (35, 35)}
-    assert c.regressions == 0
+    # speed_limit: 8 ticks again. (Before the physical ranges of issue 11 section 3,
+    # recovery_returns_nominal's 35-tick counterexample was "improved" too, R_fast no longer firing;
+    # with the new class representatives R1 fires on its tick 4, so it is no longer fewer rules.)
+    assert improved == {"property:speed_limit": (1, 8)}
+    # ... it is "changed" (same 35 ticks, R1 firing on tick 4 where the bad edit's did not): the
+    # only error of the mirror, a consequence of the representatives, not of the fix
+    assert [n.key for _o, n in c.changed] == ["property:recovery_returns_nominal"] and not c.new
     fs = baseline.findings(c, None)
-    assert not [f for f in fs if f.severity == "error"]
+    assert [f.code for f in fs if f.severity == "error"] == ["baseline-changed"]
     assert sum(f.code == "baseline-fixed" for f in fs) == len(fixed)
 
 
