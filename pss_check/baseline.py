@@ -25,9 +25,9 @@ property's verdict is not the one wanted (``expect:``, else ``reachable``) — w
 Comparing a run with a baseline (:func:`compare`) sorts every entry into *accepted* (same
 fingerprint), *new* (a defect the baseline does not hold: a new overlap, dead branch, or
 refutation of a property that was proved), *changed* (the same defect with other evidence: a
-shorter counterexample, or one of the same length on which a rule fires that did not fire in
-the baseline), *improved* (the same defect, only a longer shortest counterexample or one on
-which fewer rules fire) and *fixed* (a defect of the baseline that is gone). New
+shorter counterexample, or one of the same length on which a rule fires that fires nowhere on
+the baseline's), *improved* (the same defect, only a longer shortest counterexample or one of the
+same length whose fired rules are among the baseline's) and *fixed* (a defect of the baseline that is gone). New
 and changed entries are errors (``pss-check`` exits 1); improved ones are warnings, fixed ones
 notes. A baseline never turns an error into a pass: a refutation without ``expect:`` stays an
 error. How ``expect:`` and the baseline relate: ``expect:`` decides the verdict
@@ -230,24 +230,37 @@ def _what_changed(old: Entry, now: Entry) -> str:
         if b["ticks"] != a["ticks"]:
             kind = "shorter" if b["ticks"] < a["ticks"] else "longer"
             return f"{kind} counterexample: {b['ticks']} ticks instead of {a['ticks']}"
-        ra, rb = a.get("rules", []), b.get("rules", [])
-        k = next((i for i, (x, y) in enumerate(zip(ra, rb, strict=False)) if x != y), 0)
-        return (f"same length ({b['ticks']} ticks), other rules fired from tick {k + 1}: "
-                f"{','.join(rb[k]) if k < len(rb) else '-'} instead of {','.join(ra[k]) if k < len(ra) else '-'}")
+        extra = sorted(_fired(b) - _fired(a))
+        if extra:
+            return (f"same length ({b['ticks']} ticks), rules fired that fire nowhere on the baseline's "
+                    f"counterexample: {','.join(extra)}")
+        return f"same length ({b['ticks']} ticks), other rules fired: {_rules_text(b)} instead of {_rules_text(a)}"
     if "ticks" in b:
         return f"now refuted ({b['ticks']} ticks); the baseline has {a.get('verdict')}"
     return f"verdict {a.get('verdict')} -> {b.get('verdict')}"
 
 
+def _fired(ev: dict[str, Any]) -> set[str]:
+    """The rules that fire anywhere on a counterexample."""
+    return {r for tick in ev.get("rules", []) for r in tick}
+
+
 def _milder(a: dict[str, Any], b: dict[str, Any]) -> bool:
     """The same defect, harder to trigger or less entangled: a longer shortest counterexample, or
-    one of the same length on which no rule fires that did not fire there in the baseline."""
+    one of the same length on which no rule fires that fires nowhere on the baseline's.
+
+    The rules are compared as the set fired over the whole trace, not tick by tick: two shortest
+    counterexamples of the same length may reach the violation by different paths (another
+    representative input, another order of the same rules), and a per-tick comparison then calls
+    a fix a regression (issue 11 section 3 exposed it: with the physical ranges the reverted bad
+    edit's counterexample fires R1 on tick 4 instead of tick 1).
+    """
     ta, tb = a.get("ticks", 0), b.get("ticks", 0)
     if not ta or not tb:
         return False
     if tb > ta:
         return True
-    return tb == ta and all(set(y) <= set(x) for x, y in zip(a.get("rules", []), b.get("rules", []), strict=False))
+    return tb == ta and _fired(b) <= _fired(a)
 
 
 def _rules_text(ev: dict[str, Any]) -> str:

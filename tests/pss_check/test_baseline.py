@@ -62,6 +62,19 @@ def test_a_shorter_counterexample_of_an_expected_refutation_is_a_regression() ->
     assert "property:speed_limit: shorter counterexample: 1 ticks instead of 8" in msgs
 
 
+@pytest.mark.parametrize(("old_rules", "new_rules", "milder"), [
+    ([["R1"], ["R2"]], [["R2"], ["R1"]], True),     # the same rules, another order: not a regression
+    ([["R1", "R2"], ["R2"]], [["R2"], []], True),   # fewer rules
+    ([["R1"], ["R2"]], [["R1"], ["R3"]], False),    # R3 fires nowhere on the baseline's trace
+])
+def test_same_length_counterexamples_compare_the_rules_fired_over_the_trace(
+        old_rules: list[list[str]], new_rules: list[list[str]], milder: bool) -> None:
+    old, new = {"ticks": 2, "rules": old_rules}, {"ticks": 2, "rules": new_rules}
+    assert baseline._milder(old, new) is milder
+    assert baseline._milder({"ticks": 2, "rules": old_rules}, {"ticks": 1, "rules": [["R1"]]}) is False
+    assert baseline._milder({"ticks": 2, "rules": old_rules}, {"ticks": 3, "rules": [["R9"]] * 3}) is True
+
+
 def test_the_mirror_a_fix_is_reported_fixed_and_is_not_an_error() -> None:
     """Baseline taken on the bad edit; the edit reverted: its two new refutations are fixed, the
     speed_limit counterexample is longer again and recovery_returns_nominal's no longer involves
@@ -76,15 +89,13 @@ def test_the_mirror_a_fix_is_reported_fixed_and_is_not_an_error() -> None:
     assert {k for k in fixed if k.startswith("overlap:")} and all("R_fast" in k for k in fixed - {
         "property:edge_forces_reverse", "property:stop_output"})
     improved = {n.key: (o.evidence["ticks"], n.evidence["ticks"]) for o, n in c.improved}
-    # speed_limit: 8 ticks again. (Before the physical ranges of issue 11 section 3,
-    # recovery_returns_nominal's 35-tick counterexample was "improved" too, R_fast no longer firing;
-    # with the new class representatives R1 fires on its tick 4, so it is no longer fewer rules.)
-    assert improved == {"property:speed_limit": (1, 8)}
-    # ... it is "changed" (same 35 ticks, R1 firing on tick 4 where the bad edit's did not): the
-    # only error of the mirror, a consequence of the representatives, not of the fix
-    assert [n.key for _o, n in c.changed] == ["property:recovery_returns_nominal"] and not c.new
+    # speed_limit: 8 ticks again; recovery_returns_nominal: same 35 ticks, its rules a subset of the
+    # bad edit's (R_fast gone), though not tick by tick (R1 fires on tick 4 here, not on the bad
+    # edit's trace: another shortest path), which a per-tick comparison called a regression
+    assert improved == {"property:speed_limit": (1, 8), "property:recovery_returns_nominal": (35, 35)}
+    assert c.regressions == 0 and not c.changed
     fs = baseline.findings(c, None)
-    assert [f.code for f in fs if f.severity == "error"] == ["baseline-changed"]
+    assert not [f for f in fs if f.severity == "error"]
     assert sum(f.code == "baseline-fixed" for f in fs) == len(fixed)
 
 
