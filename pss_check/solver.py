@@ -470,3 +470,303 @@ def trig_values(trig: Trig, model: Mapping[str, float | int | bool]) -> dict[str
 def trig_symbols(trig: Trig) -> dict[str, Term]:
     """The recorded sin/cos symbols under the names :func:`trig_values` reads."""
     return {f"trig!{i}": sym for i, (_f, _a, sym) in enumerate(trig)}
+
+
+# ---- parameter breakpoints (pss_check.robustness) ----------------------------------------
+#: the comparison kinds a parameter literal may have, as z3 declaration kinds
+_CMP_KINDS = {z3.Z3_OP_LT: "<", z3.Z3_OP_LE: "<=", z3.Z3_OP_GT: ">", z3.Z3_OP_GE: ">=",
+              z3.Z3_OP_EQ: "==", z3.Z3_OP_DISTINCT: "!="}
+
+
+@dataclass
+class ParamLiteral:
+    """A comparison that mentions the analysed parameter ``p``, normalised to ``a*p + f op 0``.
+
+    ``symbol`` is the fresh boolean that stands for it in the translated terms and
+    ``definition`` the comparison itself (``symbol == definition`` ties them). ``coef`` is
+    ``a`` (exact, non-zero). ``input_free``: ``f`` is a constant, so the literal is a half-line
+    (or a point) in ``p`` whose end is ``root`` = -f/a."""
+
+    text: str
+    symbol: Term
+    definition: Term
+    op: str
+    coef: Fraction
+    input_free: bool
+    root: Fraction | None = None
+
+    def up(self, value: bool) -> bool | None:
+        """With truth ``value``, is the literal's set of ``p`` (for fixed inputs) upward closed
+        (True), downward closed (False), or neither (None: an equality)?"""
+        if self.op in ("==", "!="):
+            return None
+        grows = self.op in (">", ">=")  # true for large a*p
+        return grows == (self.coef > 0) if value else grows != (self.coef > 0)
+
+
+class ParamNotLinear(Exception):
+    """A comparison is not affine in the analysed parameter (the z3 check behind the syntactic one)."""
+
+
+def _fraction(v: Term) -> Fraction | None:
+    v = z3.simplify(v)
+    if z3.is_int_value(v):
+        return Fraction(v.as_long())
+    if z3.is_rational_value(v):
+        return Fraction(v.numerator_as_long(), v.denominator_as_long())
+    return None
+
+
+def _consts(t: Term) -> set[str]:
+    out: set[str] = set()
+    seen: set[int] = set()
+    stack = [t]
+    while stack:
+        x = stack.pop()
+        if x.get_id() in seen:
+            continue
+        seen.add(x.get_id())
+        if z3.is_const(x) and x.decl().kind() == z3.Z3_OP_UNINTERPRETED:
+            out.add(x.decl().name())
+        stack.extend(x.children())
+    return out
+
+
+@dataclass
+class ParamZ3Expr(Z3Expr):
+    """The z3 backend with the parameter ``param`` as an exact real symbol (:attr:`theta`),
+    and every comparison that mentions it replaced by a :class:`ParamLiteral`'s boolean, so
+    that a translated term is a function of the inputs and the literals only."""
+
+    param: str = ""
+    theta: Term = None
+    literals: list[ParamLiteral] = field(default_factory=list)
+    _lit_key: dict[str, int] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.theta = z3.Real(f"param!{self.param}", self.ctx)
+
+    def visit_Name(self, e: Name) -> Term:
+        if e.kind == "param" and e.name == self.param:
+            return self.theta
+        return super().visit_Name(e)
+
+    def visit_Compare(self, e: Compare) -> Term:
+        t = super().visit_Compare(e)
+        name = self.theta.decl().name()
+        if name not in _consts(t):
+            return t
+        key = t.sexpr()
+        if key in self._lit_key:
+            return self.literals[self._lit_key[key]].symbol
+        d = _real(t.arg(0)) - _real(t.arg(1))
+        zero, one, two = (_num(Fraction(k), self.ctx) for k in (0, 1, 2))
+        at = [z3.substitute(d, (self.theta, v)) for v in (zero, one, two)]
+        coef = _fraction(at[1] - at[0])
+        if coef is None or _fraction(at[2] - 2 * at[1] + at[0]) != 0:
+            raise ParamNotLinear(f"'{key}' is not affine in {self.param}")
+        if coef == 0:
+            return t
+        rest = _consts(at[0])
+        free = not rest
+        root = None
+        if free:
+            f0 = _fraction(at[0])
+            if f0 is None:  # pragma: no cover - a constant always simplifies to a numeral
+                raise ParamNotLinear(f"'{key}': no exact root")
+            root = -f0 / coef
+        sym = z3.Bool(f"lit!{len(self.literals)}", self.ctx)
+        self._lit_key[key] = len(self.literals)
+        self.literals.append(ParamLiteral(key, sym, t, _CMP_KINDS[t.decl().kind()], coef, free, root))
+        return sym
+
+    def tie(self, lit: ParamLiteral) -> Term:
+        """``lit``'s boolean equals its comparison."""
+        return lit.symbol == lit.definition
+
+
+def param_value(theta: Term, op: str, v: Fraction) -> Term:
+    """``theta OP v`` with ``v`` exact."""
+    c = _num(v, theta.ctx)
+    return {"<": theta < c, "<=": theta <= c, ">": theta > c, ">=": theta >= c, "==": theta == c}[op]
+
+
+def is_sat(constraints: Sequence[Term], timeout_ms: int = timeout_ms_default) -> str:
+    """``sat``, ``unsat`` or ``unknown`` for the conjunction of ``constraints``."""
+    s = Solver(timeout_ms, ctx=_ctx_of(constraints))
+    s.add(*constraints)
+    return s.check()
+
+
+def literal_at(lit: ParamLiteral, theta: Term, v: Fraction) -> bool:
+    """The truth of an input-free literal at ``theta == v`` (exact)."""
+    r = z3.simplify(z3.substitute(lit.definition, (theta, _num(v, theta.ctx))))
+    if not (z3.is_true(r) or z3.is_false(r)):  # pragma: no cover - input-free literals are ground
+        raise ParamNotLinear(f"'{lit.text}' does not evaluate at a value")
+    return bool(z3.is_true(r))
+
+
+@dataclass(frozen=True)
+class ParamExtreme:
+    """The infimum (``maximize`` False) or supremum of ``theta`` over a satisfiable set, exact:
+    ``status`` ``ok`` with ``value``, whether the set contains it (``attained``) and how the
+    value was found (``how``: ``range end``, ``optimize``, ``bisection``), else ``unknown``
+    (with ``why``). ``queries``: the z3 calls it took."""
+
+    status: str
+    value: Fraction | None = None
+    attained: bool = False
+    how: str = ""
+    why: str = ""
+    queries: int = 0
+
+
+def simplest_between(a: Fraction, b: Fraction) -> Fraction:
+    """The rational with the smallest denominator in [a, b] (continued fractions)."""
+    if a > b:
+        a, b = b, a
+    fl = a.numerator // a.denominator
+    if Fraction(fl) == a or fl + 1 <= b:
+        return Fraction(fl) if Fraction(fl) == a else Fraction(fl + 1)
+    # a, b lie strictly between fl and fl + 1: recurse on the reciprocals of the fractional parts
+    return fl + 1 / simplest_between(1 / (b - fl), 1 / (a - fl))
+
+
+class _Queries:
+    """One solver holding ``constraints``; each question is a push/pop (counted); the model of
+    the last ``sat`` answer asked with ``keep=True`` is kept (:attr:`model`)."""
+
+    def __init__(self, constraints: Sequence[Term], timeout_ms: int) -> None:
+        self.s = Solver(timeout_ms, ctx=_ctx_of(constraints))
+        self.s.add(*constraints)
+        self.n = 0
+        self.model: Any = None
+
+    def ask(self, *extra: Term, keep: bool = False) -> str:
+        self.n += 1
+        self.s.push()
+        self.s.add(*extra)
+        r = self.s.check()
+        if r == SAT and keep:
+            self.model = self.s._s.model()
+        self.s.pop()
+        return r
+
+
+def _optimum(constraints: Sequence[Term], theta: Term, maximize: bool, timeout_ms: int) -> tuple[Fraction | None, Any]:
+    o = z3.Optimize(ctx=theta.ctx)
+    o.set("timeout", int(timeout_ms))
+    o.add(*constraints)
+    h = o.maximize(theta) if maximize else o.minimize(theta)
+    if o.check() != z3.sat:
+        return None, None  # z3's optimiser answers unknown on non-linear constraints (sqrt)
+    inf_c, val, _eps = (h.upper_values() if maximize else h.lower_values())
+    value, inf_k = _fraction(val), _fraction(inf_c)
+    return (value, o.model()) if inf_k == 0 else (None, None)
+
+
+def param_extreme(constraints: Sequence[Term], theta: Term, maximize: bool, end: Fraction,
+                  keep: Sequence[Term] = (), ties: Sequence[Term] = (), timeout_ms: int = timeout_ms_default,
+                  bisect_bits: int = 48) -> ParamExtreme:
+    """The supremum (``maximize``) or infimum of ``theta`` subject to ``constraints`` (which
+    include the range ``end`` on that side as a bound, and are satisfiable).
+
+    Candidate: ``end`` when feasible itself (one query); else z3's Optimize (linear
+    arithmetic); where it has no answer (non-linear: sqrt), bisection with satisfiability
+    queries to 2**-``bisect_bits`` of the distance to ``end``, then the simplest rational in
+    the final bracket. Proof of the candidate ``c`` (every answer ``ok`` is proved, none is
+    trusted): attained: ``theta == c`` is feasible and nothing beyond ``c`` is; not attained:
+    nothing at or beyond ``c`` is feasible, and feasible values come arbitrarily close to ``c``
+    (:func:`_accumulates`, a quantified query over ``theta`` and the symbols of ``keep``, closed
+    under the constraints ``ties`` they share, the others fixed to a model found near ``c``)."""
+    q = _Queries(constraints, timeout_ms)
+    beyond, at_or_beyond = (">", ">=") if maximize else ("<", "<=")
+    if q.ask(param_value(theta, "==", end)) == SAT:
+        return ParamExtreme("ok", end, True, "range end", queries=q.n)
+    cand, model = _optimum(constraints, theta, maximize, timeout_ms)
+    q.n += 1
+    how = "optimize"
+    if cand is None:
+        how = "bisection"
+        if q.ask(keep=True) != SAT:
+            return ParamExtreme(UNKNOWN, why="the class is not satisfiable (z3 unknown)", queries=q.n)
+        seen = _fraction(q.model.eval(theta, model_completion=True))
+        if seen is None:  # pragma: no cover - an algebraic value: start from the other end
+            seen = end
+        good, bad = seen, end  # feasible side, infeasible side
+        width = abs(end - good) / 2**bisect_bits
+        while abs(bad - good) > width:
+            mid = (good + bad) / 2
+            r = q.ask(param_value(theta, at_or_beyond, mid), keep=True)
+            if r == UNKNOWN:
+                return ParamExtreme(UNKNOWN, why="z3 unknown while bisecting the extreme", queries=q.n)
+            if r == SAT:
+                good = mid
+            else:
+                bad = mid
+        cand, model = simplest_between(good, bad), q.model
+    if q.ask(param_value(theta, "==", cand)) == SAT:
+        if q.ask(param_value(theta, beyond, cand)) == UNSAT:
+            return ParamExtreme("ok", cand, True, how, queries=q.n)
+        return ParamExtreme(UNKNOWN, why=f"{how}: {cand} is not the extreme (values beyond it are feasible)",
+                            queries=q.n)
+    if q.ask(param_value(theta, at_or_beyond, cand)) != UNSAT:
+        return ParamExtreme(UNKNOWN, why=f"{how}: {cand} is not an upper/lower bound of the feasible values",
+                            queries=q.n)
+    acc = _accumulates(constraints, theta, cand, maximize, keep, ties, model, timeout_ms)
+    if acc != UNSAT:
+        return ParamExtreme(UNKNOWN, why=f"{how}: not proved that the feasible values approach {cand} ({acc})",
+                            queries=q.n + 1)
+    return ParamExtreme("ok", cand, False, how, queries=q.n + 1)
+
+
+def _accumulates(constraints: Sequence[Term], theta: Term, c: Fraction, maximize: bool, keep: Sequence[Term],
+                 ties: Sequence[Term], model: Any, timeout_ms: int) -> str:
+    """``unsat`` proves that feasible values of ``theta`` come arbitrarily close to ``c`` from
+    below (``maximize``) or above: no ``delta > 0`` makes the constraints fail for every
+    ``theta`` within ``delta`` of ``c`` (on that side) and every value of the symbols of
+    ``keep`` (closed under the ``ties`` they share), the other symbols fixed to their
+    values in ``model`` (fixing them only strengthens what is proved)."""
+    ctx = theta.ctx
+    body = z3.And(*constraints) if constraints else z3.BoolVal(True, ctx)
+    consts = _const_terms(body)
+    kept = set(_const_terms(z3.And(*keep)) if keep else {}) - {theta.get_id()}
+    grown = True
+    while grown:  # close under the constraints (e.g. a sqrt root ties its radicand's inputs)
+        grown = False
+        for t in ties:
+            ids = set(_const_terms(t)) - {theta.get_id()}
+            if ids & kept and not ids <= kept:
+                kept |= ids
+                grown = True
+    fixed = [(t, model.eval(t, model_completion=True)) for k, t in sorted(consts.items())
+             if k != theta.get_id() and k not in kept] if model is not None else []
+    if model is None:
+        kept = set(consts) - {theta.get_id()}
+    body = z3.simplify(z3.substitute(body, *fixed)) if fixed else body
+    delta = z3.Real("delta!acc", ctx)
+    cv = _num(c, ctx)
+    near = z3.And(theta > cv - delta, theta < cv) if maximize else z3.And(theta < cv + delta, theta > cv)
+    xs = [theta, *(consts[k] for k in sorted(kept) if k in consts)]
+    s = Solver(timeout_ms, ctx=ctx)
+    s.add(delta > 0, z3.ForAll(xs, z3.Implies(near, z3.Not(body))))
+    return s.check()
+
+
+def _const_terms(t: Term) -> dict[int, Term]:
+    out: dict[int, Term] = {}
+    seen: set[int] = set()
+    stack = [t]
+    while stack:
+        x = stack.pop()
+        if x.get_id() in seen:
+            continue
+        seen.add(x.get_id())
+        if z3.is_const(x) and x.decl().kind() == z3.Z3_OP_UNINTERPRETED:
+            out[x.get_id()] = x
+        stack.extend(x.children())
+    return out
+
+
+__all__ += ["ParamExtreme", "ParamLiteral", "ParamNotLinear", "ParamZ3Expr", "is_sat", "literal_at",
+            "param_extreme", "param_value", "simplest_between"]
