@@ -275,14 +275,16 @@ def _to_z3(sym: SymTick, t: int, tr: solver.ParamZ3Expr, memo: dict[int, Any]) -
 @dataclass(frozen=True)
 class _Class:
     """One class (feature valuation ``sigma`` of a component, literal valuation ``tau``) and the
-    set of parameter values it admits: ``kind`` all | up (from ``end``) | down (to ``end``)."""
+    interval of parameter values it admits (before its input-free literals): from ``lo`` to
+    ``hi``, each end included or not."""
 
     comp: int
     sigma: tuple[bool, ...]
     tau: tuple[bool, ...]
-    kind: str
-    end: Fraction | None = None
-    attained: bool = True
+    lo: Fraction
+    lo_closed: bool
+    hi: Fraction
+    hi_closed: bool
 
 
 @dataclass(frozen=True)
@@ -314,6 +316,9 @@ class Breakpoints:
     literals: list[str]
     classes: int
     seconds: float
+    queries: int = 0
+    #: how many class extremes were found each way (range end, optimize, bisection)
+    extremes: dict[str, int] = field(default_factory=dict)
 
 
 def breakpoints(spec: Spec, name: str, timeout_ms: int = solver.timeout_ms_default) -> Breakpoints:
@@ -340,6 +345,7 @@ def breakpoints(spec: Spec, name: str, timeout_ms: int = solver.timeout_ms_defau
     feats = sym.terms.maximal_pure(roots)
     comps = _components(spec, sym, feats)
     classes: list[_Class] = []
+    stats: dict[str, int] = {}
     literal_text: list[str] = []
     roots_found: set[Fraction] = set()
     lits_of: dict[int, tuple[solver.ParamZ3Expr, list[solver.ParamLiteral]]] = {}
@@ -356,11 +362,12 @@ def breakpoints(spec: Spec, name: str, timeout_ms: int = solver.timeout_ms_defau
         lits_of[ci] = (tr, lits)
         literal_text += [show_literal(lt) for lt in lits]
         roots_found |= {lt.root for lt in lits if lt.root is not None}
-        classes += _classes(ci, tr, fz, lits, lo, hi, timeout_ms)
-    points = sorted({c.end for c in classes if c.end is not None and lo < c.end < hi} | {r for r in roots_found
-                                                                                     if lo < r < hi})
+        classes += _classes(ci, tr, fz, lits, lo, hi, timeout_ms, stats)
+    ends = {c.lo for c in classes} | {c.hi for c in classes} | roots_found
+    points = sorted(e for e in ends if lo < e < hi)
     pieces = _pieces(lo, hi, points, classes, lits_of, len(comps))
-    return Breakpoints(name, points, pieces, literal_text, len(classes), time.perf_counter() - t0)
+    return Breakpoints(name, points, pieces, literal_text, len(classes), time.perf_counter() - t0,
+                       stats.pop("queries", 0), stats)
 
 
 def show_literal(lt: solver.ParamLiteral) -> str:
@@ -392,7 +399,7 @@ def _components(spec: Spec, sym: SymTick, feats: list[int]) -> list[list[int]]:
 
 
 def _classes(ci: int, tr: solver.ParamZ3Expr, fz: list[Any], lits: list[solver.ParamLiteral], lo: Fraction,
-             hi: Fraction, timeout_ms: int) -> list[_Class]:
+             hi: Fraction, timeout_ms: int, stats: dict[str, int]) -> list[_Class]:
     theta = tr.theta
     bounds = [solver.param_value(theta, ">=", lo), solver.param_value(theta, "<=", hi)]
     found, complete = solver.enumerate_classes([*fz, *(lt.symbol for lt in lits)],
@@ -401,34 +408,41 @@ def _classes(ci: int, tr: solver.ParamZ3Expr, fz: list[Any], lits: list[solver.P
         raise NotExact("z3 could not enumerate the classes with the parameter free (unknown or too many)")
     out: list[_Class] = []
     nf = len(fz)
+    keep = [lt.definition for lt in lits if not lt.input_free]
     for vals, _model in found:
         sigma, tau = vals[:nf], vals[nf:]
         dirs = {lt.up(v) for lt, v in zip(lits, tau, strict=True) if not lt.input_free}
         if None in dirs:  # pragma: no cover - the syntactic test rejects these first
             raise NotExact("an equality between the parameter and an input")
-        if len(dirs) > 1:
-            both = [lt.text for lt in lits if not lt.input_free]
-            raise NotExact(f"an input class bounds the parameter from both sides ({'; '.join(both)})")
-        if not dirs:
-            out.append(_Class(ci, sigma, tau, "all"))
-            continue
-        up = dirs == {True}
         cons = [*tr.side, *(tr.tie(lt) for lt in lits if not lt.input_free),
                 *(solver.eq_value(f, v) for f, v in zip(fz, sigma, strict=True)),
                 *(solver.eq_value(lt.symbol, v) for lt, v in zip(lits, tau, strict=True)), *bounds]
-        ext = solver.param_extreme(cons, theta, maximize=not up, end=lo if up else hi,
-                                   keep=[lt.definition for lt in lits if not lt.input_free], ties=tr.side,
-                                   timeout_ms=timeout_ms)
-        if ext.status != "ok" or ext.value is None:
-            raise NotExact(ext.why)
-        out.append(_Class(ci, sigma, tau, "up" if up else "down", ext.value, ext.attained))
+        a, a_closed, b, b_closed = lo, True, hi, True
+        for up in (True, False):  # True: the infimum, needed only when some literal bounds p from below
+            if up not in dirs:
+                continue  # only upper bounds on p: the set reaches the low end (a down-set), and vice versa
+            ext = solver.param_extreme(cons, theta, maximize=not up, end=lo if up else hi, keep=keep, ties=tr.side,
+                                       timeout_ms=timeout_ms)
+            stats["queries"] = stats.get("queries", 0) + ext.queries
+            stats[ext.how] = stats.get(ext.how, 0) + 1
+            if ext.status != "ok" or ext.value is None:
+                raise NotExact(ext.why)
+            if up:
+                a, a_closed = ext.value, ext.attained
+            else:
+                b, b_closed = ext.value, ext.attained
+        if len(dirs) > 1 and a < b:  # bounded from both sides: is every value in between admitted?
+            r = solver.param_convex(cons, theta, a, b, keep, tr.side, timeout_ms)
+            if r != "unsat":
+                why = "has a gap" if r == "sat" else "could not be proved free of gaps"
+                raise NotExact(f"the set of values of the parameter an input class admits {why} in ({a}, {b}) "
+                               f"({'; '.join(lt.text for lt in lits if not lt.input_free)})")
+        out.append(_Class(ci, sigma, tau, a, a_closed, b, b_closed))
     return out
 
 
 def _admits(c: _Class, q: Fraction, lits: list[solver.ParamLiteral], theta: Any) -> bool:
-    if c.kind == "up" and c.end is not None and not (q > c.end or (q == c.end and c.attained)):
-        return False
-    if c.kind == "down" and c.end is not None and not (q < c.end or (q == c.end and c.attained)):
+    if not ((c.lo < q or (q == c.lo and c.lo_closed)) and (q < c.hi or (q == c.hi and c.hi_closed))):
         return False
     return all(solver.literal_at(lt, theta, q) == v for lt, v in zip(lits, c.tau, strict=True) if lt.input_free)
 
@@ -445,7 +459,8 @@ def _pieces(lo: Fraction, hi: Fraction, points: list[Fraction], classes: Iterabl
             elementary.append((a, False, b, False, (a + b) / 2))
     out: list[Piece] = []
     for a, ac, b, bc, q in elementary:
-        sig = tuple(frozenset(c.sigma for c in cls if c.comp == ci and _admits(c, q, lits_of[ci][1], lits_of[ci][0].theta))
+        sig = tuple(frozenset(c.sigma for c in cls if c.comp == ci and _admits(c, q, lits_of[ci][1],
+                                                                                lits_of[ci][0].theta))
                     for ci in range(n_comps) if ci in lits_of)
         if out and out[-1].signature == sig:
             last = out[-1]

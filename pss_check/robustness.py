@@ -1,7 +1,7 @@
 """``pss-check robustness``: over which sub-range of each parameter does every verdict hold?
 
 ``pss-check robustness [SPEC] [--params NAME ...] [--format text|json] [--png FILE]
-[--max-states N] [--timeout-ms MS] [--tol FRACTION] [--samples K] [--quiet]``.
+[--max-states N] [--timeout-ms MS] [--method auto|bisection] [--tol FRACTION] [--samples K] [--quiet]``.
 
 For each numeric parameter with a declared admissible ``range:`` (all other parameters fixed at
 their calibrated values) the tool looks for the sub-range around the calibrated value over which
@@ -9,7 +9,19 @@ their calibrated values) the tool looks for the sub-range around the calibrated 
 :func:`pss_check.check.run_check`, same ``--max-states`` default as ``pss-check``). Each variant
 spec is made with :func:`pss_spec.with_parameters` (``{"T_stop": "30 ticks"}``).
 
-Method, per side (calibrated value -> low end, calibrated value -> high end of the range):
+**Exact (z3)**, for a real parameter that enters only affinely in comparisons that read no
+discrete state (:func:`pss_check.breakpoints.linear_problems`, a visitor on the typed AST):
+:func:`pss_check.breakpoints.breakpoints` cuts the range into pieces on which the set of
+feasible input classes is constant, with exact rational ends; the verdicts are constant on a
+piece, so the checker runs once per piece, walking outward from the calibrated piece (at the
+piece's inner end when it contains it, else just inside it, ``INSIDE`` of the range width), until
+a piece differs; the last agreeing piece is then confirmed just inside its outer end. The bound
+is that end, exact (``exact`` "p/q", ``closed``: whether the end itself keeps every verdict),
+tag ``exact (z3)``. A confirmation that contradicts the pieces makes that side fall back to
+bisection (with a ``note``).
+
+**Otherwise** (non-linear, mixed with the state, ``--method bisection``), per side (calibrated
+value -> low end, calibrated value -> high end of the range):
 
 1. sample ``--samples`` evenly spaced interior points between the calibrated value and the range
    end, then the range end itself, from the calibrated value outward, and stop at the first
@@ -23,9 +35,9 @@ Method, per side (calibrated value -> low end, calibrated value -> high end of t
    points are adjacent integers (tag ``exact (integer)``: the reported bound agrees with the
    calibrated verdicts and bound +- 1 does not).
 
-The reported bound is always a value that was checked and agrees; the first property that
-differs beyond it (spec order) and its verdict there are reported with it. Exact thresholds for
-parameters that enter only through linear comparisons are not computed (bisection only).
+The reported bisection bound is always a value that was checked and agrees; the first property
+that differs beyond it (spec order) and its verdict there are reported with it (for exact
+bounds: at the checked point of the first differing piece).
 
 Exit codes: 0 success; 2 bad usage or invalid spec; 4 internal error.
 """
@@ -38,6 +50,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +59,11 @@ from pss_spec.clitools import OneLineParser, UsageError, at_least, check_output_
 from pss_spec.model import Parameter, Spec
 
 from . import limits
+from .breakpoints import Breakpoints, NotExact, Piece, breakpoints, exact_value
 from .check import run_check
 
-__all__ = ["Bound", "ParamResult", "Report", "analyse", "main", "render_json", "render_text", "value_text"]
+__all__ = ["Bound", "ParamResult", "Report", "analyse", "fraction_text", "main", "render_json", "render_text",
+           "value_text"]
 
 PNG_SUFFIXES = (".png", ".svg", ".pdf")
 #: verdicts of a spec: property id -> verdict, in spec order
@@ -59,10 +74,15 @@ Verdicts = dict[str, str]
 class Bound:
     """One side of a parameter's robust sub-range."""
 
-    value: float | int  # the farthest checked value that keeps every calibrated verdict
-    tag: str  # range-end | exact (integer) | approximate (bisection to tolerance T)
+    #: exact (z3): the end of the sub-range (``exact`` as "p/q"; ``closed``: the end itself keeps
+    #: every verdict); otherwise the farthest checked value that keeps every calibrated verdict
+    value: float | int
+    tag: str  # exact (z3) | range-end | exact (integer) | approximate (bisection to tolerance T)
     beyond: float | int | None = None  # the nearest checked value beyond it that changes a verdict
     flips: list[dict[str, str]] = field(default_factory=list)  # [{property, from, to}] at ``beyond``
+    exact: str | None = None  # exact (z3) only: the end as an exact rational "p/q"
+    closed: bool | None = None  # exact (z3) only: whether the end belongs to the sub-range
+    note: str = ""  # why this side fell back to bisection, when it did
 
 
 @dataclass
@@ -76,6 +96,15 @@ class ParamResult:
     high: Bound
     checks: int = 0
     seconds: float = 0.0
+    #: z3 (exact breakpoints) | bisection | integer
+    method: str = "bisection"
+    #: why the exact method does not apply (bisection), or "" (z3, integer)
+    why: str = ""
+    #: z3 only: the candidate breakpoints strictly inside the declared range, "p/q", ascending
+    breakpoints: list[str] = field(default_factory=list)
+    #: z3 only: the range cut into pieces of constant feasible input classes, e.g. "(0, 9/250]"
+    pieces: list[str] = field(default_factory=list)
+    z3_seconds: float = 0.0
 
 
 @dataclass
@@ -90,6 +119,7 @@ class Report:
     skipped: dict[str, str]
     checker_runs: int = 0
     seconds: float = 0.0
+    method: str = "auto"
 
 
 def value_text(p: Parameter, value: float | int) -> str:
@@ -159,12 +189,59 @@ def _side(p: Parameter, end: float, evaluate: Callable[[float | int], Verdicts],
     return Bound(good, tag, bad, _flips(base, evaluate(bad)))
 
 
+def fraction_text(f: Fraction) -> str:
+    """An exact rational as "p/q" (also for integers: "30/1")."""
+    return f"{f.numerator}/{f.denominator}"
+
+
+#: how far "just inside" a piece a check is made, as a fraction of the declared range width
+INSIDE = Fraction(1, 10**6)
+
+
+def _inner(pc: Piece, up: bool, step: Fraction) -> Fraction:
+    """The point of ``pc`` checked on entering it walking up (from its low end) or down: the end
+    itself when the piece contains it, else just inside."""
+    d = min(step, (pc.hi - pc.lo) / 2)
+    if up:
+        return pc.lo if pc.lo_closed else pc.lo + d
+    return pc.hi if pc.hi_closed else pc.hi - d
+
+
+def _exact_side(bp: Breakpoints, i0: int, up: bool, evaluate: Callable[[float | int], Verdicts], base: Verdicts,
+                step: Fraction) -> Bound | None:
+    """Walk the pieces outward from the calibrated one (``i0``), checking one point of each (on
+    entering it), until one differs; then confirm the last agreeing piece just inside its outer
+    end. None when a confirmation contradicts the pieces (the caller bisects instead)."""
+    pieces = bp.pieces
+    order = range(i0 + 1, len(pieces)) if up else range(i0 - 1, -1, -1)
+    last = i0
+    bad: tuple[Fraction, Verdicts] | None = None
+    for j in order:
+        q = _inner(pieces[j], up, step)
+        got = evaluate(float(q))
+        if got != base:
+            bad = (q, got)
+            break
+        last = j
+    a = pieces[last]
+    confirm = _inner(a, not up, step)
+    if evaluate(float(confirm)) != base:
+        return None
+    end, closed = (a.hi, a.hi_closed) if up else (a.lo, a.lo_closed)
+    if bad is None:
+        return Bound(float(end), "exact (z3)", exact=fraction_text(end), closed=closed)
+    return Bound(float(end), "exact (z3)", float(bad[0]), _flips(base, bad[1]), fraction_text(end), closed)
+
+
 def analyse(spec: Spec, names: Sequence[str] | None = None, *, max_states: int = limits.CLI_MAX_STATES,
-            timeout_ms: int = limits.TIMEOUT_MS, tol: float = 0.01, samples: int = 4, progress: bool = True) -> Report:
+            timeout_ms: int = limits.TIMEOUT_MS, tol: float = 0.01, samples: int = 4, progress: bool = True,
+            method: str = "auto") -> Report:
     """The robust sub-range of each named parameter (default: every eligible one) of ``spec``.
 
-    ``tol`` is a fraction of each real parameter's declared range width. Raises UsageError for
-    an unknown or ineligible name."""
+    ``method`` ``auto``: exact breakpoints with z3 for a real parameter that enters linearly
+    (:mod:`pss_check.breakpoints`), sampling and bisection otherwise; ``bisection``: sampling and
+    bisection for every parameter. ``tol`` is a fraction of each real parameter's declared
+    range width. Raises UsageError for an unknown or ineligible name."""
     from tqdm import tqdm
 
     by_name = spec.param_by_name
@@ -201,7 +278,7 @@ def analyse(spec: Spec, names: Sequence[str] | None = None, *, max_states: int =
     try:
         for p in chosen:
             bar.set_postfix_str(p.name)
-            cache: dict[float | int, Verdicts] = {}
+            cache: dict[float | int, Verdicts] = {int(p.value) if p.type.base == "int" else float(p.value): base}
             t = time.perf_counter()
             before = runs
 
@@ -219,15 +296,43 @@ def analyse(spec: Spec, names: Sequence[str] | None = None, *, max_states: int =
             lo, hi = p.range
             width = hi - lo
             step = tol * width if width > 0 else 0.0
-            low = _side(p, lo, evaluate, base, step, samples)
-            high = _side(p, hi, evaluate, base, step, samples)
             cal: float | int = int(p.value) if p.type.base == "int" else float(p.value)
-            results.append(ParamResult(p.name, "" if p.unit.dimensionless else str(p.unit), p.type.base == "int",
-                                       cal, (lo, hi), low, high, runs - before, time.perf_counter() - t))
+            res = ParamResult(p.name, "" if p.unit.dimensionless else str(p.unit), p.type.base == "int",
+                              cal, (lo, hi), Bound(cal, ""), Bound(cal, ""))
+            exact_low: Bound | None = None
+            exact_high: Bound | None = None
+            if res.integer:
+                res.method = "integer"
+            elif method == "bisection":
+                res.why = "--method bisection"
+            else:
+                try:
+                    bp = breakpoints(spec, p.name, timeout_ms)
+                except NotExact as exc:
+                    res.why = str(exc)
+                else:
+                    res.method = "z3"
+                    res.z3_seconds = bp.seconds
+                    res.breakpoints = [fraction_text(b) for b in bp.points]
+                    res.pieces = [pc.text() for pc in bp.pieces]
+                    c = exact_value(cal)
+                    i0 = next(i for i, pc in enumerate(bp.pieces) if pc.contains(c))
+                    inside = INSIDE * (exact_value(hi) - exact_value(lo))
+                    exact_low = _exact_side(bp, i0, False, evaluate, base, inside)
+                    exact_high = _exact_side(bp, i0, True, evaluate, base, inside)
+            note = "the checker contradicted the z3 pieces next to this end: bisection instead"
+            res.low = exact_low or _side(p, lo, evaluate, base, step, samples)
+            res.high = exact_high or _side(p, hi, evaluate, base, step, samples)
+            if res.method == "z3":
+                for b, ex in ((res.low, exact_low), (res.high, exact_high)):
+                    if ex is None:
+                        b.note = note
+            res.checks, res.seconds = runs - before, time.perf_counter() - t
+            results.append(res)
     finally:
         bar.close()
     return Report(spec.name, str(spec.file), max_states, tol, samples, base, results, skipped, runs,
-                  time.perf_counter() - t0)
+                  time.perf_counter() - t0, method)
 
 
 # ---- rendering -------------------------------------------------------------------------------
@@ -235,6 +340,15 @@ def _num(x: float | int | None) -> str:
     if x is None:
         return "-"
     return str(x) if isinstance(x, int) else f"{x:.6g}"
+
+
+def _bound_text(b: Bound) -> str:
+    if b.exact is None:
+        return _num(b.value)
+    num, _, den = b.exact.partition("/")
+    exact = num if den == "1" else b.exact
+    approx = "" if den == "1" else f" = {b.value:.6g}"
+    return f"{exact}{approx}{'' if b.closed else ' (excluded)'}"
 
 
 def _flip_text(b: Bound) -> str:
@@ -252,7 +366,7 @@ def render_text(r: Report) -> str:
     for p in r.parameters:
         tags = p.low.tag if p.low.tag == p.high.tag else f"low: {p.low.tag}; high: {p.high.tag}"
         rows.append([p.name, p.unit or "-", _num(p.calibrated), f"[{p.range[0]:g}, {p.range[1]:g}]",
-                     _num(p.low.value), _num(p.high.value), tags, _flip_text(p.low), _flip_text(p.high)])
+                     _bound_text(p.low), _bound_text(p.high), tags, _flip_text(p.low), _flip_text(p.high)])
     widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
     lines = [f"robustness of {r.spec} ({r.file}): every verdict as calibrated "
              f"({', '.join(f'{k} {v}' for k, v in r.calibrated_verdicts.items()) or 'no properties'})"]
@@ -260,10 +374,20 @@ def render_text(r: Report) -> str:
         lines.append("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)).rstrip())
         if i == 0:
             lines.append("  ".join("-" * w for w in widths))
+    for p in r.parameters:
+        if p.method == "z3":
+            bps = ", ".join(b.removesuffix("/1") for b in p.breakpoints) or "none"
+            lines.append(f"{p.name}: z3 breakpoints {bps}; pieces {' '.join(p.pieces)}; {p.checks} checker runs, "
+                         f"z3 {p.z3_seconds:.1f} s")
+        elif p.method == "bisection":
+            lines.append(f"{p.name}: bisection ({p.why}); {p.checks} checker runs")
+        for side, b in (("low", p.low), ("high", p.high)):
+            if b.note:
+                lines.append(f"{p.name} {side}: {b.note}")
     for name, why in r.skipped.items():
         lines.append(f"skipped {name}: {why}")
-    lines.append(f"{r.checker_runs} checker runs (--max-states {r.max_states}, {r.samples} interior samples per "
-                 f"side, tolerance {r.tol:g} of each real range), {r.seconds:.1f} s")
+    lines.append(f"{r.checker_runs} checker runs (--max-states {r.max_states}, --method {r.method}; bisection: "
+                 f"{r.samples} interior samples per side, tolerance {r.tol:g} of each real range), {r.seconds:.1f} s")
     return "\n".join(lines) + "\n"
 
 
@@ -315,8 +439,8 @@ def draw_png(r: Report, path: Path) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = OneLineParser(prog="pss-check robustness",
                        description="For each parameter with a declared range, find the sub-range (others at "
-                       "their calibrated values) over which every property keeps its verdict: sampling, "
-                       "then bisection on the checker.",
+                       "their calibrated values) over which every property keeps its verdict: exact breakpoints "
+                       "with z3 where the parameter enters linearly, else sampling, then bisection on the checker.",
                        epilog=exit_codes_epilog())
     ap.add_argument("spec", nargs="?", default=str(DEFAULT_SPEC), help="spec file (default: the packaged pss.yaml)")
     ap.add_argument("--params", nargs="+", metavar="NAME", help="only these parameters (default: every one "
@@ -333,6 +457,10 @@ def main(argv: list[str] | None = None) -> int:
                     "(default 0.01)")
     ap.add_argument("--samples", type=int, default=4,
                     help="evenly spaced interior points sampled on each side before bisecting (default 4)")
+    ap.add_argument("--method", choices=("auto", "bisection"), default="auto",
+                    help="auto: exact breakpoints with z3 for a real parameter that enters only affinely in "
+                    "comparisons with inputs, sampling and bisection otherwise; bisection: sampling and bisection "
+                    "for every parameter (default auto)")
     ap.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     args = ap.parse_args(argv)
     at_least("--max-states", args.max_states, 1)
@@ -351,7 +479,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"pss-check robustness: error: {exc}", file=sys.stderr)
         return 2
     r = analyse(spec, args.params, max_states=args.max_states, timeout_ms=args.timeout_ms, tol=args.tol,
-                samples=args.samples, progress=not args.quiet)
+                samples=args.samples, progress=not args.quiet, method=args.method)
     sys.stdout.write(render_json(r) if args.format == "json" else render_text(r))
     if args.png:
         draw_png(r, args.png)

@@ -672,39 +672,61 @@ def param_extreme(constraints: Sequence[Term], theta: Term, maximize: bool, end:
     include the range ``end`` on that side as a bound, and are satisfiable).
 
     Candidate: ``end`` when feasible itself (one query); else z3's Optimize (linear
-    arithmetic); where it has no answer (non-linear: sqrt), bisection with satisfiability
-    queries to 2**-``bisect_bits`` of the distance to ``end``, then the simplest rational in
-    the final bracket. Proof of the candidate ``c`` (every answer ``ok`` is proved, none is
-    trusted): attained: ``theta == c`` is feasible and nothing beyond ``c`` is; not attained:
-    nothing at or beyond ``c`` is feasible, and feasible values come arbitrarily close to ``c``
+    arithmetic); where it has no (proved) answer (non-linear: sqrt), bisection with
+    satisfiability queries, trying the simplest rational of the bracket each time it has stayed
+    the same for 8 halvings, down to 2**-``bisect_bits`` of the distance to ``end``. Proof of
+    the candidate ``c`` (every answer ``ok`` is proved, none is trusted, :func:`_prove_extreme`):
+    attained: ``theta == c`` is feasible and nothing beyond ``c`` is; not attained: nothing at
+    or beyond ``c`` is feasible, and feasible values come arbitrarily close to ``c``
     (:func:`_accumulates`, a quantified query over ``theta`` and the symbols of ``keep``, closed
     under the constraints ``ties`` they share, the others fixed to a model found near ``c``)."""
     q = _Queries(constraints, timeout_ms)
-    beyond, at_or_beyond = (">", ">=") if maximize else ("<", "<=")
+    at_or_beyond = ">=" if maximize else "<="
     if q.ask(param_value(theta, "==", end)) == SAT:
         return ParamExtreme("ok", end, True, "range end", queries=q.n)
     cand, model = _optimum(constraints, theta, maximize, timeout_ms)
     q.n += 1
-    how = "optimize"
-    if cand is None:
-        how = "bisection"
-        if q.ask(keep=True) != SAT:
-            return ParamExtreme(UNKNOWN, why="the class is not satisfiable (z3 unknown)", queries=q.n)
-        seen = _fraction(q.model.eval(theta, model_completion=True))
-        if seen is None:  # pragma: no cover - an algebraic value: start from the other end
-            seen = end
-        good, bad = seen, end  # feasible side, infeasible side
-        width = abs(end - good) / 2**bisect_bits
-        while abs(bad - good) > width:
-            mid = (good + bad) / 2
-            r = q.ask(param_value(theta, at_or_beyond, mid), keep=True)
-            if r == UNKNOWN:
-                return ParamExtreme(UNKNOWN, why="z3 unknown while bisecting the extreme", queries=q.n)
-            if r == SAT:
-                good = mid
-            else:
-                bad = mid
-        cand, model = simplest_between(good, bad), q.model
+    if cand is not None:
+        res = _prove_extreme(q, constraints, theta, cand, maximize, keep, ties, model, timeout_ms, "optimize")
+        if res.status == "ok":
+            return res
+    if q.ask(keep=True) != SAT:
+        return ParamExtreme(UNKNOWN, why="the class is not satisfiable (z3 unknown)", queries=q.n)
+    seen = _fraction(q.model.eval(theta, model_completion=True))
+    good, bad = (seen if seen is not None else end), end  # feasible side, infeasible side
+    width = abs(end - good) / 2**bisect_bits
+    tried: set[Fraction] = set()
+    last: Fraction | None = None
+    steps = 0
+    res = ParamExtreme(UNKNOWN, why="bisection: no candidate", queries=q.n)
+    while abs(bad - good) > width:
+        mid = (good + bad) / 2
+        r = q.ask(param_value(theta, at_or_beyond, mid), keep=True)
+        if r == UNKNOWN:
+            return ParamExtreme(UNKNOWN, why="z3 unknown while bisecting the extreme", queries=q.n)
+        if r == SAT:
+            good = mid
+        else:
+            bad = mid
+        steps += 1
+        c = simplest_between(good, bad)
+        if steps % 8 == 0:  # try the simplest rational of the bracket once it has been stable for 8 halvings
+            if c == last and c not in tried:
+                tried.add(c)
+                res = _prove_extreme(q, constraints, theta, c, maximize, keep, ties, q.model, timeout_ms, "bisection")
+                if res.status == "ok":
+                    return res
+            last = c
+    c = simplest_between(good, bad)
+    if c in tried:
+        return res
+    return _prove_extreme(q, constraints, theta, c, maximize, keep, ties, q.model, timeout_ms, "bisection")
+
+
+def _prove_extreme(q: _Queries, constraints: Sequence[Term], theta: Term, cand: Fraction, maximize: bool,
+                   keep: Sequence[Term], ties: Sequence[Term], model: Any, timeout_ms: int, how: str) -> ParamExtreme:
+    """Prove that ``cand`` is the supremum (``maximize``) or infimum (see :func:`param_extreme`)."""
+    beyond, at_or_beyond = (">", ">=") if maximize else ("<", "<=")
     if q.ask(param_value(theta, "==", cand)) == SAT:
         if q.ask(param_value(theta, beyond, cand)) == UNSAT:
             return ParamExtreme("ok", cand, True, how, queries=q.n)
@@ -713,11 +735,12 @@ def param_extreme(constraints: Sequence[Term], theta: Term, maximize: bool, end:
     if q.ask(param_value(theta, at_or_beyond, cand)) != UNSAT:
         return ParamExtreme(UNKNOWN, why=f"{how}: {cand} is not an upper/lower bound of the feasible values",
                             queries=q.n)
+    q.n += 1
     acc = _accumulates(constraints, theta, cand, maximize, keep, ties, model, timeout_ms)
     if acc != UNSAT:
         return ParamExtreme(UNKNOWN, why=f"{how}: not proved that the feasible values approach {cand} ({acc})",
-                            queries=q.n + 1)
-    return ParamExtreme("ok", cand, False, how, queries=q.n + 1)
+                            queries=q.n)
+    return ParamExtreme("ok", cand, False, how, queries=q.n)
 
 
 def _accumulates(constraints: Sequence[Term], theta: Term, c: Fraction, maximize: bool, keep: Sequence[Term],
@@ -730,15 +753,7 @@ def _accumulates(constraints: Sequence[Term], theta: Term, c: Fraction, maximize
     ctx = theta.ctx
     body = z3.And(*constraints) if constraints else z3.BoolVal(True, ctx)
     consts = _const_terms(body)
-    kept = set(_const_terms(z3.And(*keep)) if keep else {}) - {theta.get_id()}
-    grown = True
-    while grown:  # close under the constraints (e.g. a sqrt root ties its radicand's inputs)
-        grown = False
-        for t in ties:
-            ids = set(_const_terms(t)) - {theta.get_id()}
-            if ids & kept and not ids <= kept:
-                kept |= ids
-                grown = True
+    kept = _closure(keep, ties, theta.get_id())  # e.g. a sqrt root ties its radicand's inputs
     fixed = [(t, model.eval(t, model_completion=True)) for k, t in sorted(consts.items())
              if k != theta.get_id() and k not in kept] if model is not None else []
     if model is None:
@@ -751,6 +766,55 @@ def _accumulates(constraints: Sequence[Term], theta: Term, c: Fraction, maximize
     s = Solver(timeout_ms, ctx=ctx)
     s.add(delta > 0, z3.ForAll(xs, z3.Implies(near, z3.Not(body))))
     return s.check()
+
+
+def param_convex(constraints: Sequence[Term], theta: Term, a: Fraction, b: Fraction, keep: Sequence[Term] = (),
+                 ties: Sequence[Term] = (), timeout_ms: int = timeout_ms_default) -> str:
+    """``unsat`` proves that every ``theta`` strictly between ``a`` and ``b`` is feasible (the
+    feasible set of ``theta`` has no gap there): no ``theta`` in (a, b) makes the constraints
+    fail for every value of the other symbols (a quantified query). Where z3 has no answer, the
+    same with the symbols outside ``keep`` (closed under ``ties``) fixed to a model at the
+    midpoint (which only strengthens what is proved). ``sat``: there is a gap (the midpoint is
+    infeasible, or the exact query says so); ``unknown`` otherwise."""
+    ctx = theta.ctx
+    mid = (a + b) / 2
+    q = _Queries(constraints, timeout_ms)
+    r = q.ask(param_value(theta, "==", mid), keep=True)
+    if r != SAT:
+        return SAT if r == UNSAT else UNKNOWN
+    body = z3.And(*constraints) if constraints else z3.BoolVal(True, ctx)
+    consts = _const_terms(body)
+    tid = theta.get_id()
+
+    def gap(body: Term, xs: list[Term]) -> str:
+        s = Solver(timeout_ms, ctx=ctx)
+        s.add(theta > _num(a, ctx), theta < _num(b, ctx))
+        s.add(z3.ForAll(xs, z3.Not(body)) if xs else z3.Not(body))
+        return s.check()
+
+    exact = gap(body, [t for k, t in sorted(consts.items()) if k != tid])
+    if exact != UNKNOWN:
+        return exact
+    kept = _closure(keep, ties, tid)
+    fixed = [(t, q.model.eval(t, model_completion=True)) for k, t in sorted(consts.items())
+             if k != tid and k not in kept]
+    r = gap(z3.simplify(z3.substitute(body, *fixed)) if fixed else body,
+            [consts[k] for k in sorted(kept) if k in consts])
+    return UNSAT if r == UNSAT else UNKNOWN
+
+
+def _closure(keep: Sequence[Term], ties: Sequence[Term], tid: int) -> set[int]:
+    """The ids of the symbols of ``keep``, closed under the ``ties`` that share one (not ``tid``)."""
+    kept = set(_const_terms(z3.And(*keep))) - {tid} if keep else set()
+    grown = True
+    while grown:
+        grown = False
+        for t in ties:
+            ids = set(_const_terms(t)) - {tid}
+            if ids & kept and not ids <= kept:
+                kept |= ids
+                grown = True
+    return kept
 
 
 def _const_terms(t: Term) -> dict[int, Term]:
@@ -769,4 +833,4 @@ def _const_terms(t: Term) -> dict[int, Term]:
 
 
 __all__ += ["ParamExtreme", "ParamLiteral", "ParamNotLinear", "ParamZ3Expr", "is_sat", "literal_at",
-            "param_extreme", "param_value", "simplest_between"]
+            "param_convex", "param_extreme", "param_value", "simplest_between"]
