@@ -233,17 +233,9 @@ def _exact_side(bp: Breakpoints, i0: int, up: bool, evaluate: Callable[[float | 
     return Bound(float(end), "exact (z3)", float(bad[0]), _flips(base, bad[1]), fraction_text(end), closed)
 
 
-def analyse(spec: Spec, names: Sequence[str] | None = None, *, max_states: int = limits.CLI_MAX_STATES,
-            timeout_ms: int = limits.TIMEOUT_MS, tol: float = 0.01, samples: int = 4, progress: bool = True,
-            method: str = "auto") -> Report:
-    """The robust sub-range of each named parameter (default: every eligible one) of ``spec``.
-
-    ``method`` ``auto``: exact breakpoints with z3 for a real parameter that enters linearly
-    (:mod:`pss_check.breakpoints`), sampling and bisection otherwise; ``bisection``: sampling and
-    bisection for every parameter. ``tol`` is a fraction of each real parameter's declared
-    range width. Raises UsageError for an unknown or ineligible name."""
-    from tqdm import tqdm
-
+def _choose(spec: Spec, names: Sequence[str] | None) -> tuple[list[Parameter], dict[str, str]]:
+    """The parameters to analyse, and the ineligible ones skipped with their reason (names given:
+    an unknown or ineligible name is a UsageError)."""
     by_name = spec.param_by_name
     skipped: dict[str, str] = {}
     chosen: list[Parameter] = []
@@ -262,76 +254,104 @@ def analyse(spec: Spec, names: Sequence[str] | None = None, *, max_states: int =
                 skipped[p.name] = why
             else:
                 chosen.append(p)
-    t0 = time.perf_counter()
-    bar = tqdm(desc="robustness", unit="check", file=sys.stderr, disable=not progress, dynamic_ncols=True)
-    runs = 0
+    return chosen, skipped
 
-    def run(s: Spec) -> Verdicts:
-        nonlocal runs
-        runs += 1
-        v = _verdicts(s, max_states, timeout_ms)
-        bar.update(1)
+
+class _Runs:
+    """Checker runs, counted and shown on the progress bar."""
+
+    def __init__(self, max_states: int, timeout_ms: int, bar: Any) -> None:
+        self.max_states, self.timeout_ms, self.bar, self.count = max_states, timeout_ms, bar, 0
+
+    def __call__(self, s: Spec) -> Verdicts:
+        self.count += 1
+        v = _verdicts(s, self.max_states, self.timeout_ms)
+        self.bar.update(1)
         return v
 
-    base = run(spec)
+    def evaluator(self, spec: Spec, p: Parameter, cache: dict[float | int, Verdicts]) -> Any:
+        """The verdicts of ``spec`` with ``p`` set to a value, cached per value."""
+        def evaluate(x: float | int) -> Verdicts:
+            if x not in cache:
+                try:
+                    variant = with_parameters(spec, {p.name: value_text(p, x)}, origin="<robustness>")
+                except SpecError as exc:  # e.g. a value the spec language rejects at this point
+                    cache[x] = {"<spec>": f"invalid ({exc.first.message})"}
+                else:
+                    cache[x] = self(variant)
+            return cache[x]
+        return evaluate
+
+
+def _analyse_param(spec: Spec, p: Parameter, runs: _Runs, base: Verdicts, *, timeout_ms: int, tol: float,
+                   samples: int, method: str) -> ParamResult:
+    """One parameter's robust sub-range: exact (z3) sides where it enters linearly, else sampled."""
+    cal: float | int = int(p.value) if p.type.base == "int" else float(p.value)
+    evaluate = runs.evaluator(spec, p, {cal: base})
+    t, before = time.perf_counter(), runs.count
+    assert p.range is not None
+    lo, hi = p.range
+    width = hi - lo
+    step = tol * width if width > 0 else 0.0
+    res = ParamResult(p.name, "" if p.unit.dimensionless else str(p.unit), p.type.base == "int",
+                      cal, (lo, hi), Bound(cal, ""), Bound(cal, ""))
+    exact_low: Bound | None = None
+    exact_high: Bound | None = None
+    if res.integer:
+        res.method = "integer"
+    elif method == "bisection":
+        res.why = "--method bisection"
+    else:
+        try:
+            bp = breakpoints(spec, p.name, timeout_ms)
+        except NotExact as exc:
+            res.why = str(exc)
+        else:
+            res.method = "z3"
+            res.z3_seconds = bp.seconds
+            res.breakpoints = [fraction_text(b) for b in bp.points]
+            res.pieces = [pc.text() for pc in bp.pieces]
+            c = exact_value(cal)
+            i0 = next(i for i, pc in enumerate(bp.pieces) if pc.contains(c))
+            inside = INSIDE * (exact_value(hi) - exact_value(lo))
+            exact_low = _exact_side(bp, i0, False, evaluate, base, inside)
+            exact_high = _exact_side(bp, i0, True, evaluate, base, inside)
+    note = "the checker contradicted the z3 pieces next to this end: bisection instead"
+    res.low = exact_low or _side(p, lo, evaluate, base, step, samples)
+    res.high = exact_high or _side(p, hi, evaluate, base, step, samples)
+    if res.method == "z3":
+        for b, ex in ((res.low, exact_low), (res.high, exact_high)):
+            if ex is None:
+                b.note = note
+    res.checks, res.seconds = runs.count - before, time.perf_counter() - t
+    return res
+
+
+def analyse(spec: Spec, names: Sequence[str] | None = None, *, max_states: int = limits.CLI_MAX_STATES,
+            timeout_ms: int = limits.TIMEOUT_MS, tol: float = 0.01, samples: int = 4, progress: bool = True,
+            method: str = "auto") -> Report:
+    """The robust sub-range of each named parameter (default: every eligible one) of ``spec``.
+
+    ``method`` ``auto``: exact breakpoints with z3 for a real parameter that enters linearly
+    (:mod:`pss_check.breakpoints`), sampling and bisection otherwise; ``bisection``: sampling and
+    bisection for every parameter. ``tol`` is a fraction of each real parameter's declared
+    range width. Raises UsageError for an unknown or ineligible name."""
+    from tqdm import tqdm
+
+    chosen, skipped = _choose(spec, names)
+    t0 = time.perf_counter()
+    bar = tqdm(desc="robustness", unit="check", file=sys.stderr, disable=not progress, dynamic_ncols=True)
+    runs = _Runs(max_states, timeout_ms, bar)
+    base = runs(spec)
     results: list[ParamResult] = []
     try:
         for p in chosen:
             bar.set_postfix_str(p.name)
-            cache: dict[float | int, Verdicts] = {int(p.value) if p.type.base == "int" else float(p.value): base}
-            t = time.perf_counter()
-            before = runs
-
-            def evaluate(x: float | int, p: Parameter = p, cache: dict[float | int, Verdicts] = cache) -> Verdicts:
-                if x not in cache:
-                    try:
-                        variant = with_parameters(spec, {p.name: value_text(p, x)}, origin="<robustness>")
-                    except SpecError as exc:  # e.g. a value the spec language rejects at this point
-                        cache[x] = {"<spec>": f"invalid ({exc.first.message})"}
-                    else:
-                        cache[x] = run(variant)
-                return cache[x]
-
-            assert p.range is not None
-            lo, hi = p.range
-            width = hi - lo
-            step = tol * width if width > 0 else 0.0
-            cal: float | int = int(p.value) if p.type.base == "int" else float(p.value)
-            res = ParamResult(p.name, "" if p.unit.dimensionless else str(p.unit), p.type.base == "int",
-                              cal, (lo, hi), Bound(cal, ""), Bound(cal, ""))
-            exact_low: Bound | None = None
-            exact_high: Bound | None = None
-            if res.integer:
-                res.method = "integer"
-            elif method == "bisection":
-                res.why = "--method bisection"
-            else:
-                try:
-                    bp = breakpoints(spec, p.name, timeout_ms)
-                except NotExact as exc:
-                    res.why = str(exc)
-                else:
-                    res.method = "z3"
-                    res.z3_seconds = bp.seconds
-                    res.breakpoints = [fraction_text(b) for b in bp.points]
-                    res.pieces = [pc.text() for pc in bp.pieces]
-                    c = exact_value(cal)
-                    i0 = next(i for i, pc in enumerate(bp.pieces) if pc.contains(c))
-                    inside = INSIDE * (exact_value(hi) - exact_value(lo))
-                    exact_low = _exact_side(bp, i0, False, evaluate, base, inside)
-                    exact_high = _exact_side(bp, i0, True, evaluate, base, inside)
-            note = "the checker contradicted the z3 pieces next to this end: bisection instead"
-            res.low = exact_low or _side(p, lo, evaluate, base, step, samples)
-            res.high = exact_high or _side(p, hi, evaluate, base, step, samples)
-            if res.method == "z3":
-                for b, ex in ((res.low, exact_low), (res.high, exact_high)):
-                    if ex is None:
-                        b.note = note
-            res.checks, res.seconds = runs - before, time.perf_counter() - t
-            results.append(res)
+            results.append(_analyse_param(spec, p, runs, base, timeout_ms=timeout_ms, tol=tol, samples=samples,
+                                          method=method))
     finally:
         bar.close()
-    return Report(spec.name, str(spec.file), max_states, tol, samples, base, results, skipped, runs,
+    return Report(spec.name, str(spec.file), max_states, tol, samples, base, results, skipped, runs.count,
                   time.perf_counter() - t0, method)
 
 
