@@ -35,7 +35,8 @@ from pss_spec.model import Assign, If, Spec, Stmt
 
 from . import limits
 from .abstract import Abstraction
-from .sigma import SigmaEngine, apply_values, failsafe_ids, writer_witness
+from .collectors import Collector, SigmaChunk, default_collectors
+from .sigma import SigmaEngine, failsafe_ids
 from .vec import StepResult, VecEval, number_statements, step
 
 __all__ = ["Graph", "explore", "monotone_counters", "saturation_caps"]
@@ -269,402 +270,443 @@ def explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int = lim
     return g
 
 
-def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, caps: dict[str, int],
-             chunk_rows: int, verbose: bool, free: dict[str, list[Any]] | None = None) -> Graph:
-    """``free``: variables outside the explored component, name -> alternative values (one list
-    entry per alternative, all lists of equal length): every tick, each state is stepped with
-    each alternative for them, and they are reset to the first alternative afterwards
-    (an over-approximation used by :mod:`pss_check.compose`)."""
-    t0 = time.perf_counter()
-    spec = ab.spec
-    stmts = number_statements(spec)
-    var_names = [v.name for v in spec.variables]
-    resp_ids = {pid[: -len("/trigger")] for pid, _e in props if pid.endswith("/trigger")}
-    eng = SigmaEngine(ab, props, resp_ids, failsafe_ids(spec, props))
-    K = eng.K
-    fs_pids = {pid for pid, _t in eng.fs_props}
-    fs_resp = sorted(r for r in resp_ids if r in fs_pids and r + "/trigger" in fs_pids)
-    fs_sig: dict[str, np.ndarray] = {r: np.zeros((0, 4), dtype=bool) for r in fs_resp}
-    fs_rows: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {r: [] for r in fs_resp}
-    domains: dict[str, list[Any]] = {}
-    for var0 in spec.variables:
-        if var0.type == BOOL:
-            domains[var0.name] = [False, True]
-        elif var0.kind == "counter":
-            domains[var0.name] = list(range(caps.get(var0.name, limits.UNCAPPED_COUNTER_MAX) + 1))
-        else:
-            domains[var0.name] = ab.sym.value_domain(var0.name, var0.init)
-    radix = np.array([len(domains[v]) for v in var_names], dtype=np.int64)
-    mult = np.ones(len(var_names), dtype=np.int64)
-    for j in range(len(var_names) - 2, -1, -1):
-        mult[j] = mult[j + 1] * radix[j + 1]
-    if float(np.prod(radix.astype(float))) >= 2.0**62:
-        raise OverflowError("discrete state too large to pack into 64 bits")
-    val_tables = {v: np.array(domains[v], dtype=float) for v in var_names
-                  if spec.variable_by_name[v].kind == "value"}
-    value_cols = [j for j, v in enumerate(var_names) if v in val_tables]
-    cap_cols = {v: var_names.index(v) for v in caps}
+class StateCodec:
+    """The discrete state as codes (per variable: the index of its value in its domain) and as
+    one int64 key per state (mixed radix over the domains)."""
 
-    def to_state(codes: np.ndarray) -> dict[str, np.ndarray]:
+    def __init__(self, ab: Abstraction, caps: dict[str, int]) -> None:
+        spec = self.spec = ab.spec
+        self.caps = caps
+        self.var_names = var_names = [v.name for v in spec.variables]
+        self.domains: dict[str, list[Any]] = {}
+        for var0 in spec.variables:
+            if var0.type == BOOL:
+                self.domains[var0.name] = [False, True]
+            elif var0.kind == "counter":
+                self.domains[var0.name] = list(range(caps.get(var0.name, limits.UNCAPPED_COUNTER_MAX) + 1))
+            else:
+                self.domains[var0.name] = ab.sym.value_domain(var0.name, var0.init)
+        self.radix = np.array([len(self.domains[v]) for v in var_names], dtype=np.int64)
+        self.mult = np.ones(len(var_names), dtype=np.int64)
+        for j in range(len(var_names) - 2, -1, -1):
+            self.mult[j] = self.mult[j + 1] * self.radix[j + 1]
+        if float(np.prod(self.radix.astype(float))) >= 2.0**62:
+            raise OverflowError("discrete state too large to pack into 64 bits")
+        self.val_tables = {v: np.array(self.domains[v], dtype=float) for v in var_names
+                           if spec.variable_by_name[v].kind == "value"}
+        self.value_cols = [j for j, v in enumerate(var_names) if v in self.val_tables]
+
+    def keys(self, codes: np.ndarray) -> np.ndarray:
+        return codes @ self.mult
+
+    def to_state(self, codes: np.ndarray) -> dict[str, np.ndarray]:
         st: dict[str, np.ndarray] = {}
-        for j, v in enumerate(var_names):
-            var = spec.variable_by_name[v]
+        for j, v in enumerate(self.var_names):
+            var = self.spec.variable_by_name[v]
             c = codes[:, j]
             if var.type == BOOL:
                 st[v] = c.astype(bool)
             elif var.kind == "counter":
                 st[v] = c
             else:
-                st[v] = val_tables[v][c]
+                st[v] = self.val_tables[v][c]
         return st
 
-    def to_codes(st: dict[str, np.ndarray], n: int) -> np.ndarray:
-        out = np.empty((n, len(var_names)), dtype=np.int64)
-        for j, v in enumerate(var_names):
-            var = spec.variable_by_name[v]
+    def to_codes(self, st: dict[str, np.ndarray], n: int) -> np.ndarray:
+        """Codes of states (counters clipped to their cap, ω); OverflowError outside a domain."""
+        out = np.empty((n, len(self.var_names)), dtype=np.int64)
+        for j, v in enumerate(self.var_names):
+            var = self.spec.variable_by_name[v]
             x = st[v]
             if var.type == BOOL:
                 out[:, j] = x.astype(np.int64)
             elif var.kind == "counter":
-                if v in caps:
-                    x = np.minimum(x, caps[v])
-                if len(x) and (x.min() < 0 or x.max() >= radix[j]):
-                    raise OverflowError(f"counter {v} left 0..{radix[j] - 1}")
+                if v in self.caps:
+                    x = np.minimum(x, self.caps[v])
+                if len(x) and (x.min() < 0 or x.max() >= self.radix[j]):
+                    raise OverflowError(f"counter {v} left 0..{self.radix[j] - 1}")
                 out[:, j] = x
             else:
-                tbl = val_tables[v]
+                tbl = self.val_tables[v]
                 idx = np.argmin(np.abs(x[:, None] - tbl[None, :]), axis=1)
                 if not np.all(tbl[idx] == x):
-                    raise OverflowError(f"value variable {v} took a value outside {domains[v]}")
+                    raise OverflowError(f"value variable {v} took a value outside {self.domains[v]}")
                 out[:, j] = idx
         return out
 
-    # ---- per-sigma tables ---------------------------------------------------------
-    sig_index: dict[bytes, int] = {}
-    sig_rep: list[int] = []
-    g_start: list[int] = []
-    g_count: list[int] = []
-    g_cls_l: list[np.ndarray] = []
-    g_codes_l: list[np.ndarray] = []
-    g_mode_l: list[np.ndarray] = []
-    n_groups = 0
-    g_codes_arr = np.zeros((0, len(var_names)), dtype=np.int64)
-    plain = [pid for pid, _t in eng.props if pid not in resp_ids and not pid.endswith("/trigger")]
-    prop_first: dict[str, list[np.ndarray]] = {pid + suf: [] for pid in plain for suf in ("/false", "/true")}
-    combo_l: dict[str, list[np.ndarray]] = {r: [] for r in resp_ids}
-    prop_term = dict(eng.props)
-    stmt_node = np.full(len(stmts), -1, dtype=np.int64)
-    stmt_cls = np.full(len(stmts), -1, dtype=np.int64)
-    last_writer: dict[tuple[str, int], tuple[int, int]] = {}
-    overlaps: dict[tuple[int, int, str], tuple[int, int]] = {}
-    pairs: list[tuple[int, int, str]] = []
-    for ia, a in enumerate(eng.apply_ids):
-        for b in eng.apply_ids[ia + 1:]:
-            for (a2, ch) in eng.apply_expr:
-                if a2 == a and (b, ch) in eng.apply_expr:
-                    ea, eb = eng.apply_expr[(a, ch)], eng.apply_expr[(b, ch)]
-                    if isinstance(ea, Const) and isinstance(eb, Const) and ea.value == eb.value:
-                        continue  # the same constant: these two outputs can never conflict on ch
-                    pairs.append((a, b, ch))
-    modes_seen = np.zeros(len(spec.modes), dtype=bool)
-    omega_unsound: list[str] = []
-    sig_chunk = max(1, limits.SIGMA_CHUNK_CELLS // max(K, 1))
-    t_sigma = 0.0
 
-    def add_sigmas(bits: np.ndarray, rep_nodes: np.ndarray, rep_env: dict[str, np.ndarray]) -> None:
-        nonlocal n_groups, g_codes_arr, t_sigma
-        ts = time.perf_counter()
-        for c0 in range(0, len(bits), sig_chunk):
-            b = bits[c0:c0 + sig_chunk]
-            ns = len(b)
-            reps = rep_nodes[c0:c0 + sig_chunk]
-            memo = eng.evaluate(b)
-            lc = eng.leaf_codes(memo, ns)
-            mode = eng.mode_of(memo, ns)
-            gk = np.zeros((ns, K), dtype=np.int64)
-            m = 1
-            for j, rad in enumerate(eng.radix):
-                gk += lc[:, :, j] * m
-                m *= rad
-            gk += mode * m
-            if m * len(spec.modes) >= 2**62:  # pragma: no cover
-                raise OverflowError("too many guarded values to key the class groups")
-            combos = {r: (2 * memo[prop_term[r + "/trigger"]].astype(np.int64)
-                          + memo[prop_term[r]].astype(np.int64)) for r in resp_ids}
-            fsv = eng.evaluate_failsafe(b) if eng.fs_props else {}
-            for r in fs_resp:
-                k4 = 2 * fsv[r + "/trigger"].astype(np.int64) + fsv[r].astype(np.int64)
-                fs_sig[r] = np.concatenate([fs_sig[r], np.stack([(k4 == k).any(axis=1) for k in range(4)], axis=1)])
-            for i in range(ns):
-                _u, first, inv = np.unique(gk[i], return_index=True, return_inverse=True)
-                G = len(first)
-                g_start.append(n_groups)
-                g_count.append(G)
-                g_cls_l.append(first.astype(np.int64))
-                g_codes_l.append(lc[i, first, :])
-                g_mode_l.append(mode[i, first])
-                for r in resp_ids:
-                    cc = np.full((G, 4), -1, dtype=np.int64)
-                    cb = combos[r][i]
-                    for k in range(4):
-                        idx = np.nonzero(cb == k)[0]
-                        cc[inv[idx[::-1]], k] = idx[::-1]
-                    combo_l[r].append(cc)
-                n_groups += G
-            modes_seen[np.unique(mode)] = True
-            for pid in plain:
-                t = memo[prop_term[pid]]
-                for suf, hit in (("/false", ~t), ("/true", t)):
-                    anyh = hit.any(axis=1)
-                    fst = np.where(anyh, np.argmax(hit, axis=1), -1)
-                    if pid in fsv:  # no valid class: the fail-safe class K, if it hits
-                        fs_hit = (~fsv[pid] if suf == "/false" else fsv[pid]).any(axis=1)
-                        fst = np.where(~anyh & fs_hit, K, fst)
-                    prop_first[pid + suf].append(fst)
-            for sid in np.nonzero(stmt_node < 0)[0]:
-                pc = memo[eng.pcs[sid]]
-                anyp = pc.any(axis=1)
-                if anyp.any():
-                    i = int(np.argmax(anyp))
-                    stmt_node[sid] = reps[i]
-                    stmt_cls[sid] = int(np.argmax(pc[i]))
-            for key, lw in writer_witness(eng, memo).items():
-                if key in last_writer:
-                    continue
-                anyl = lw.any(axis=1)
-                if anyl.any():
-                    i = int(np.argmax(anyl))
-                    last_writer[key] = (int(reps[i]), int(np.argmax(lw[i])))
-            for a, b2, ch in pairs:
-                if (a, b2, ch) in overlaps:
-                    continue
-                both = memo[eng.pcs[a]] & memo[eng.pcs[b2]]
-                if not both.any():
-                    continue
-                si, ci = np.nonzero(both)
-                diff = apply_values(eng, a, b2, ch, {k: v[c0:c0 + sig_chunk] for k, v in rep_env.items()},
-                                    si, ci)
-                if diff.any():
-                    k2 = int(np.argmax(diff))
-                    overlaps[(a, b2, ch)] = (int(reps[si[k2]]), int(ci[k2]))
-        g_codes_arr = np.concatenate(g_codes_l)
-        t_sigma += time.perf_counter() - ts
+class Omega:
+    """The saturated counters (ω = cap): the soundness of the abstraction at ω (predicates and
+    updates checked against cap+1..cap+3, else ``omega_unsound``), the edges that count up from
+    ω (for the adaptive caps of :func:`explore`), and the successors of a count-down from ω."""
 
-    def sigma_of(codes: np.ndarray, env: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-        """(bits, key bytes matrix) of states."""
-        n = len(codes)
-        bits = eng.sigma_bits(env, n)
-        for v, j in cap_cols.items():
-            at = codes[:, j] == caps[v]
+    def __init__(self, caps: dict[str, int], var_names: list[str]) -> None:
+        self.caps = caps
+        self.cols = {v: var_names.index(v) for v in caps}
+        self.unsound: list[str] = []
+        self.inc: dict[str, list[np.ndarray]] = {v: [] for v in caps}
+
+    def check_predicates(self, eng: SigmaEngine, codes: np.ndarray, env: dict[str, np.ndarray],
+                         bits: np.ndarray) -> None:
+        """The state predicates at ω must not change for the values just above the cap."""
+        for v, j in self.cols.items():
+            at = codes[:, j] == self.caps[v]
             if at.any():
                 sub = {k: a[at] for k, a in env.items()}
                 for off in (1, 2, 3):
                     sub2 = dict(sub)
                     sub2[v] = sub[v] + off
                     if not np.array_equal(eng.sigma_bits(sub2, int(at.sum())), bits[at]):
-                        omega_unsound.append(v)
+                        self.unsound.append(v)
                         break
-        packed = np.packbits(bits, axis=1)
-        if value_cols:
-            packed = np.concatenate([packed, codes[:, value_cols].astype(np.uint8)], axis=1)
-        return bits, packed
 
-    # ---- BFS --------------------------------------------------------------------------
-    init_vals = {v.name: np.array([v.init]) for v in spec.variables}
-    free_codes: np.ndarray | None = None
-    free_cols = [j for j, v in enumerate(var_names) if free and v in free]
-    if free:
+    def count_down(self, eng: SigmaEngine, pre: np.ndarray, renv: dict[str, np.ndarray],
+                   post: dict[str, np.ndarray], lcodes: np.ndarray, post_codes: np.ndarray,
+                   edge0: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """For the edges (rows; the first has id ``edge0``) from a state at ω: records those that
+        count up, checks the update at cap+1, and returns the extra successors of a count-down
+        from ω (every value up to the cap) as (edge row, codes) pairs, counter by counter."""
+        out: list[tuple[np.ndarray, np.ndarray]] = []
+        for v, j in self.cols.items():
+            cap = self.caps[v]
+            at = np.nonzero(pre[:, j] == cap)[0]
+            if not len(at):
+                continue
+            sub = {k: a[at] for k, a in renv.items()}
+            sub2 = dict(sub)
+            sub2[v] = sub[v] + 1
+            p1 = post[v][at]
+            p2 = eng.successors(sub2, lcodes[at])[v]
+            self.inc[v].append(edge0 + at[p1 > cap])
+            bad = (p2 != p1) & (p2 != p1 + 1)
+            if bad.any():
+                self.unsound.append(v)
+            follows = (p2 == p1 + 1) & (p1 < cap)
+            fa = at[follows]
+            if len(fa):
+                cnt = cap - p1[follows]
+                rr = np.repeat(fa, cnt)
+                vals = np.repeat(p1[follows], cnt) + 1 + (np.arange(len(rr)) - np.repeat(np.cumsum(cnt) - cnt, cnt))
+                cc = post_codes[rr].copy()
+                cc[:, j] = vals
+                out.append((rr, cc))
+        return out
+
+    def finish(self, g: Graph) -> None:
+        g.omega_nodes = {v: np.nonzero(g.codes[:, g.var_names.index(v)] == cap)[0] for v, cap in self.caps.items()}
+        g.inc_at_omega = {v: (np.concatenate(x) if x else np.zeros(0, dtype=np.int64)) for v, x in self.inc.items()}
+        g.omega_unsound = sorted(set(self.unsound))
+
+
+class FreeVars:
+    """The compositional ``free=`` mode (:mod:`pss_check.compose`): variables outside the explored
+    component take each of a list of alternatives every tick (each state is stepped once per
+    alternative) and are reset to the first alternative afterwards."""
+
+    def __init__(self, free: dict[str, list[Any]], codec: StateCodec, init_vals: dict[str, np.ndarray]) -> None:
+        var_names = codec.var_names
+        self.cols = [j for j, v in enumerate(var_names) if v in free]
         n_alt = len(next(iter(free.values())))
-        fc = to_codes({v: np.array(free[v] if v in free else [init_vals[v][0]] * n_alt) for v in var_names}, n_alt)
-        free_codes = fc[:, free_cols]
-        for v in free:
-            init_vals[v] = np.array([free[v][0]])
-    init_codes = to_codes(init_vals, 1)
-    codes_list = [init_codes]
-    keys_list = [init_codes @ mult]
-    depth_list = [np.zeros(1, dtype=np.int32)]
-    parent_list = [np.full(1, -1, dtype=np.int64)]
-    pgrp_list = [np.full(1, -1, dtype=np.int64)]
-    sig_list: list[np.ndarray] = []
-    runs: list[tuple[np.ndarray, np.ndarray]] = [(keys_list[0].copy(), np.zeros(1, dtype=np.int64))]
-    n_nodes = 1
-    e_src: list[np.ndarray] = []
-    e_grp: list[np.ndarray] = []
-    e_dkey: list[np.ndarray] = []
-    inc_omega: dict[str, list[np.ndarray]] = {v: [] for v in caps}
-    n_edges = 0
-    frontier = np.zeros(1, dtype=np.int64)
-    frontier_codes = init_codes
-    depth = 0
-    truncated = False
+        fc = codec.to_codes({v: np.array(free[v] if v in free else [init_vals[v][0]] * n_alt) for v in var_names},
+                            n_alt)
+        self.codes = fc[:, self.cols]
 
-    def lookup(cand: np.ndarray) -> np.ndarray:
+    @property
+    def n_alt(self) -> int:
+        return len(self.codes)
+
+    def expand(self, nodes: np.ndarray, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Each state once per alternative (its free variables replaced)."""
+        n_alt = self.n_alt
+        nodes = np.repeat(nodes, n_alt)
+        codes = np.repeat(codes, n_alt, axis=0)
+        codes[:, self.cols] = np.tile(self.codes, (len(codes) // n_alt, 1))
+        return nodes, codes
+
+    def reset(self, codes: np.ndarray) -> None:
+        codes[:, self.cols] = self.codes[0]
+
+
+class _Visited:
+    """The visited set: key -> node id, as a few sorted runs merged LSM-style."""
+
+    def __init__(self, keys: np.ndarray, ids: np.ndarray) -> None:
+        self.runs: list[tuple[np.ndarray, np.ndarray]] = [(keys.copy(), ids)]
+
+    def lookup(self, cand: np.ndarray) -> np.ndarray:
+        """Node id of each key, -1 where not visited."""
         ids = np.full(len(cand), -1, dtype=np.int64)
-        for rk, rid in runs:
+        for rk, rid in self.runs:
             pos = np.searchsorted(rk, cand)
             pos = np.minimum(pos, len(rk) - 1)
             hit = rk[pos] == cand
             ids[hit] = rid[pos[hit]]
         return ids
 
-    chunk = max(1, chunk_rows // (8 * (len(free_codes) if free_codes is not None else 1)))
-    while len(frontier):
-        level_new: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
-        for c0 in range(0, len(frontier), chunk):
-            fr = frontier[c0:c0 + chunk]
-            frc = frontier_codes[c0:c0 + chunk]
-            if free_codes is not None:
-                n_alt = len(free_codes)
-                fr = np.repeat(fr, n_alt)
-                frc = np.repeat(frc, n_alt, axis=0)
-                frc[:, free_cols] = np.tile(free_codes, (len(frc) // n_alt, 1))
-            env = to_state(frc)
-            bits, packed = sigma_of(frc, env)
-            pv = np.ascontiguousarray(packed).view(np.dtype((np.void, packed.shape[1]))).ravel()
-            u, first, inv = np.unique(pv, return_index=True, return_inverse=True)
-            ids_u = np.empty(len(u), dtype=np.int64)
-            new_at: list[int] = []
-            for k, key in enumerate(u.tolist()):
-                sidx = sig_index.get(key)
-                if sidx is None:
-                    sidx = sig_index[key] = len(sig_rep)
-                    sig_rep.append(int(fr[first[k]]))
-                    new_at.append(k)
-                ids_u[k] = sidx
-            if new_at:
-                na = first[np.array(new_at)]
-                add_sigmas(bits[na], fr[na], {k: a[na] for k, a in env.items()})
-            sid = ids_u[inv.reshape(-1)]
-            sig_list.append(sid)
-            for r in fs_resp:
-                fs_rows[r].append((fr, fs_sig[r][sid]))
-            gs = np.asarray(g_start, dtype=np.int64)[sid]
-            gc = np.asarray(g_count, dtype=np.int64)[sid]
-            rows_src_local = np.repeat(np.arange(len(fr)), gc)
-            off = np.arange(len(rows_src_local)) - np.repeat(np.cumsum(gc) - gc, gc)
-            grp = np.repeat(gs, gc) + off
-            renv = {k: a[rows_src_local] for k, a in env.items()}
-            lcodes = g_codes_arr[grp]
-            post = eng.successors(renv, lcodes)
-            post_codes = to_codes(post, len(grp))
-            if free_codes is not None:
-                post_codes[:, free_cols] = free_codes[0]
-            rows_src = fr[rows_src_local]
-            x_src: list[np.ndarray] = []
-            x_grp: list[np.ndarray] = []
-            x_codes: list[np.ndarray] = []
-            for v, j in cap_cols.items():
-                cap = caps[v]
-                at = np.nonzero(frc[rows_src_local, j] == cap)[0]
-                if not len(at):
-                    continue
-                sub = {k: a[at] for k, a in renv.items()}
-                sub2 = dict(sub)
-                sub2[v] = sub[v] + 1
-                p1 = post[v][at]
-                p2 = eng.successors(sub2, lcodes[at])[v]
-                inc_omega[v].append(n_edges + at[p1 > cap])
-                bad = (p2 != p1) & (p2 != p1 + 1)
-                if bad.any():
-                    omega_unsound.append(v)
-                follows = (p2 == p1 + 1) & (p1 < cap)
-                fa = at[follows]
-                if len(fa):
-                    cnt = cap - p1[follows]
-                    rr = np.repeat(fa, cnt)
-                    vals = np.repeat(p1[follows], cnt) + 1 + (np.arange(len(rr)) - np.repeat(np.cumsum(cnt) - cnt,
-                                                                                            cnt))
-                    cc = post_codes[rr].copy()
-                    cc[:, j] = vals
-                    x_src.append(rows_src[rr])
-                    x_grp.append(grp[rr])
-                    x_codes.append(cc)
-            if x_src:
-                all_codes = np.concatenate([post_codes, *x_codes])
-                all_src = np.concatenate([rows_src, *x_src])
-                all_grp = np.concatenate([grp, *x_grp])
-            else:
-                all_codes, all_src, all_grp = post_codes, rows_src, grp
-            all_keys = all_codes @ mult
-            e_src.append(all_src)
-            e_grp.append(all_grp)
-            e_dkey.append(all_keys)
-            n_edges += len(all_src)
-            uk, fi = np.unique(all_keys, return_index=True)
-            known = lookup(uk)
-            new = known < 0
-            level_new.append((uk[new], all_codes[fi[new]], all_src[fi[new]], all_grp[fi[new]]))
-        lk = np.concatenate([x[0] for x in level_new])
-        if not len(lk):
-            break
-        lc = np.concatenate([x[1] for x in level_new])
-        ls = np.concatenate([x[2] for x in level_new])
-        lg = np.concatenate([x[3] for x in level_new])
-        nk, ni = np.unique(lk, return_index=True)
-        ids = np.arange(n_nodes, n_nodes + len(nk), dtype=np.int64)
-        n_nodes += len(nk)
-        depth += 1
-        codes_list.append(lc[ni])
-        keys_list.append(nk)
-        depth_list.append(np.full(len(nk), depth, dtype=np.int32))
-        parent_list.append(ls[ni])
-        pgrp_list.append(lg[ni])
-        if verbose:
-            print(f"depth {depth}: +{len(nk)} states, {n_nodes} total, {n_edges} edges, "
-                  f"{len(sig_rep)} sigmas, {n_groups} groups", flush=True)
-        runs.append((nk, ids))
+    def add(self, keys: np.ndarray, ids: np.ndarray) -> None:
+        """Add sorted, new keys."""
+        runs = self.runs
+        runs.append((keys, ids))
         while len(runs) >= 2 and len(runs[-2][0]) <= 2 * len(runs[-1][0]):
             (ka, ia_), (kb, ib) = runs[-2], runs[-1]
             kk = np.concatenate([ka, kb])
             ii = np.concatenate([ia_, ib])
             o = np.argsort(kk, kind="stable")
             runs[-2:] = [(kk[o], ii[o])]
-        frontier = ids
-        frontier_codes = lc[ni]
-        if n_nodes > max_states:
-            truncated = True
-            # sigmas of the unexplored frontier (so every node has one)
-            env = to_state(frontier_codes)
-            _bits, packed = sigma_of(frontier_codes, env)
-            sig_list.append(np.array([sig_index.get(bytes(r.tobytes()), -1) for r in packed], dtype=np.int64))
-            break
-    keys = np.concatenate(keys_list)
-    order = np.argsort(keys)
-    dkeys_all = np.concatenate(e_dkey) if e_dkey else np.zeros(0, dtype=np.int64)
-    pos = np.searchsorted(keys[order], dkeys_all)
-    pos = np.minimum(pos, len(keys) - 1)
-    found = keys[order][pos] == dkeys_all
-    dst = np.where(found, order[pos], -1)
-    codes = np.concatenate(codes_list)
-    grp_all = np.concatenate(e_grp) if e_grp else np.zeros(0, dtype=np.int64)
-    g_cls = np.concatenate(g_cls_l) if g_cls_l else np.zeros(0, dtype=np.int64)
-    g_mode = np.concatenate(g_mode_l) if g_mode_l else np.zeros(0, dtype=np.int64)
-    pgrp = np.concatenate(pgrp_list)
-    omega_nodes = {v: np.nonzero(codes[:, var_names.index(v)] == cap)[0] for v, cap in caps.items()}
-    src = np.concatenate(e_src) if e_src else np.zeros(0, dtype=np.int64)
-    g = Graph(spec, var_names, domains, dict(caps), keys, codes, np.concatenate(depth_list),
-              np.concatenate(parent_list), np.where(pgrp >= 0, g_cls[np.maximum(pgrp, 0)], -1).astype(np.int32),
-              src, g_cls[grp_all].astype(np.int32), dst, g_mode[grp_all].astype(np.int8), stmts,
-              sig=np.concatenate(sig_list) if sig_list else np.zeros(0, dtype=np.int64),
-              sig_rep=np.asarray(sig_rep, dtype=np.int64), grp=grp_all,
-              g_start=np.asarray(g_start, dtype=np.int64), g_count=np.asarray(g_count, dtype=np.int64),
-              g_cls=g_cls, g_mode=g_mode,
-              prop_first={p: (np.concatenate(x) if x else np.zeros(0, dtype=np.int64))
-                          for p, x in prop_first.items()},
-              combo_cls={r: (np.concatenate(x) if x else np.zeros((0, 4), dtype=np.int64))
-                         for r, x in combo_l.items()},
-              stmt_node=stmt_node, stmt_cls=stmt_cls, last_writer=last_writer, overlaps=overlaps,
-              modes_seen=modes_seen, omega_nodes=omega_nodes,
-              inc_at_omega={v: (np.concatenate(x) if x else np.zeros(0, dtype=np.int64))
-                            for v, x in inc_omega.items()},
-              omega_unsound=sorted(set(omega_unsound)), seconds=time.perf_counter() - t0,
-              truncated=truncated, n_sigmas=len(sig_rep), sigma_seconds=t_sigma)
-    for r in fs_resp:
-        fc = np.zeros((g.n_states, 4), dtype=bool)
-        for fr_, rows_ in fs_rows[r]:
-            np.logical_or.at(fc, fr_, rows_)
-        g.fs_combo[r] = fc
-    return g
+
+
+class _SigmaTable:
+    """Sigma (state-predicate bits, and the value variables' codes) -> sigma id, and per sigma its
+    class groups: their start and count, and per group a representative class, the leaf codes
+    (the guarded value selected for every variable) and the mode. Each new sigma is evaluated
+    on every class once, and handed to the collectors."""
+
+    def __init__(self, eng: SigmaEngine, codec: StateCodec, omega: Omega, collectors: list[Collector]) -> None:
+        self.eng, self.codec, self.omega, self.collectors = eng, codec, omega, collectors
+        self.index: dict[bytes, int] = {}
+        self.rep: list[int] = []
+        self.g_start: list[int] = []
+        self.g_count: list[int] = []
+        self.g_cls: list[np.ndarray] = []
+        self.g_mode: list[np.ndarray] = []
+        self.g_codes_l: list[np.ndarray] = []
+        self.g_codes = np.zeros((0, len(codec.var_names)), dtype=np.int64)
+        self.n_groups = 0
+        self.chunk = max(1, limits.SIGMA_CHUNK_CELLS // max(eng.K, 1))
+        self.seconds = 0.0
+
+    def key(self, codes: np.ndarray, env: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """(bits, key bytes matrix) of states."""
+        bits = self.eng.sigma_bits(env, len(codes))
+        self.omega.check_predicates(self.eng, codes, env, bits)
+        packed = np.packbits(bits, axis=1)
+        if self.codec.value_cols:
+            packed = np.concatenate([packed, codes[:, self.codec.value_cols].astype(np.uint8)], axis=1)
+        return bits, packed
+
+    def ids(self, nodes: np.ndarray, codes: np.ndarray, env: dict[str, np.ndarray]) -> np.ndarray:
+        """The sigma id of each state, adding the new sigmas (represented by their first state)."""
+        bits, packed = self.key(codes, env)
+        pv = np.ascontiguousarray(packed).view(np.dtype((np.void, packed.shape[1]))).ravel()
+        u, first, inv = np.unique(pv, return_index=True, return_inverse=True)
+        ids_u = np.empty(len(u), dtype=np.int64)
+        new_at: list[int] = []
+        for k, key in enumerate(u.tolist()):
+            sidx = self.index.get(key)
+            if sidx is None:
+                sidx = self.index[key] = len(self.rep)
+                self.rep.append(int(nodes[first[k]]))
+                new_at.append(k)
+            ids_u[k] = sidx
+        if new_at:
+            na = first[np.array(new_at)]
+            self._add(bits[na], nodes[na], {k: a[na] for k, a in env.items()})
+        return ids_u[inv.reshape(-1)]
+
+    def known_ids(self, codes: np.ndarray) -> np.ndarray:
+        """The sigma id of each state, -1 for a sigma not seen (the unexplored frontier)."""
+        _bits, packed = self.key(codes, self.codec.to_state(codes))
+        return np.array([self.index.get(bytes(r.tobytes()), -1) for r in packed], dtype=np.int64)
+
+    def _add(self, bits: np.ndarray, rep_nodes: np.ndarray, rep_env: dict[str, np.ndarray]) -> None:
+        ts = time.perf_counter()
+        for c0 in range(0, len(bits), self.chunk):
+            part = slice(c0, c0 + self.chunk)
+            ch = self._evaluate(bits[part], rep_nodes[part], {k: v[part] for k, v in rep_env.items()})
+            for col in self.collectors:
+                col.add(ch)
+        self.g_codes = np.concatenate(self.g_codes_l)
+        self.seconds += time.perf_counter() - ts
+
+    def _evaluate(self, b: np.ndarray, reps: np.ndarray, env: dict[str, np.ndarray]) -> SigmaChunk:
+        """Evaluate new sigmas on every class and group the classes by their effect."""
+        eng = self.eng
+        ns, K = len(b), eng.K
+        memo = eng.evaluate(b)
+        lc = eng.leaf_codes(memo, ns)
+        mode = eng.mode_of(memo, ns)
+        gk = np.zeros((ns, K), dtype=np.int64)
+        m = 1
+        for j, rad in enumerate(eng.radix):
+            gk += lc[:, :, j] * m
+            m *= rad
+        gk += mode * m
+        if m * len(eng.spec.modes) >= 2**62:  # pragma: no cover
+            raise OverflowError("too many guarded values to key the class groups")
+        fsv = eng.evaluate_failsafe(b) if eng.fs_props else {}
+        inv_l: list[np.ndarray] = []
+        n_l: list[int] = []
+        for i in range(ns):
+            _u, first, inv = np.unique(gk[i], return_index=True, return_inverse=True)
+            G = len(first)
+            self.g_start.append(self.n_groups)
+            self.g_count.append(G)
+            self.g_cls.append(first.astype(np.int64))
+            self.g_codes_l.append(lc[i, first, :])
+            self.g_mode.append(mode[i, first])
+            self.n_groups += G
+            inv_l.append(inv)
+            n_l.append(G)
+        return SigmaChunk(memo, reps, env, mode, fsv, inv_l, n_l)
+
+
+def _cat(parts: list[np.ndarray]) -> np.ndarray:
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
+class _Search:
+    """The breadth-first search of :func:`_explore`, level by level, a chunk of states at a time."""
+
+    def __init__(self, ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str, int], chunk_rows: int,
+                 verbose: bool, free: dict[str, list[Any]] | None) -> None:
+        self.t0 = time.perf_counter()
+        spec = self.spec = ab.spec
+        self.stmts = number_statements(spec)
+        resp_ids = {pid[: -len("/trigger")] for pid, _e in props if pid.endswith("/trigger")}
+        self.eng = eng = SigmaEngine(ab, props, resp_ids, failsafe_ids(spec, props))
+        self.caps = caps
+        self.verbose = verbose
+        self.codec = codec = StateCodec(ab, caps)
+        self.omega = Omega(caps, codec.var_names)
+        self.collectors = default_collectors(eng, resp_ids, len(spec.modes))
+        self.sigmas = _SigmaTable(eng, codec, self.omega, self.collectors)
+        init_vals = {v.name: np.array([v.init]) for v in spec.variables}
+        self.free: FreeVars | None = None
+        if free:
+            self.free = FreeVars(free, codec, init_vals)
+            for v in free:
+                init_vals[v] = np.array([free[v][0]])
+        self.init_codes = codec.to_codes(init_vals, 1)
+        keys0 = codec.keys(self.init_codes)
+        self.codes_l, self.keys_l = [self.init_codes], [keys0]
+        self.depth_l = [np.zeros(1, dtype=np.int32)]
+        self.parent_l = [np.full(1, -1, dtype=np.int64)]
+        self.pgrp_l = [np.full(1, -1, dtype=np.int64)]
+        self.sig_l: list[np.ndarray] = []
+        self.visited = _Visited(keys0, np.zeros(1, dtype=np.int64))
+        self.n_nodes = 1
+        self.e_src: list[np.ndarray] = []
+        self.e_grp: list[np.ndarray] = []
+        self.e_dkey: list[np.ndarray] = []
+        self.n_edges = 0
+        self.truncated = False
+        self.chunk = max(1, chunk_rows // (8 * (self.free.n_alt if self.free is not None else 1)))
+
+    def run(self, max_states: int) -> None:
+        frontier = np.zeros(1, dtype=np.int64)
+        frontier_codes = self.init_codes
+        depth = 0
+        while len(frontier):
+            level_new = [self._expand(frontier[c0:c0 + self.chunk], frontier_codes[c0:c0 + self.chunk])
+                         for c0 in range(0, len(frontier), self.chunk)]
+            lk = np.concatenate([x[0] for x in level_new])
+            if not len(lk):
+                break
+            lc = np.concatenate([x[1] for x in level_new])
+            ls = np.concatenate([x[2] for x in level_new])
+            lg = np.concatenate([x[3] for x in level_new])
+            nk, ni = np.unique(lk, return_index=True)
+            ids = np.arange(self.n_nodes, self.n_nodes + len(nk), dtype=np.int64)
+            self.n_nodes += len(nk)
+            depth += 1
+            self.codes_l.append(lc[ni])
+            self.keys_l.append(nk)
+            self.depth_l.append(np.full(len(nk), depth, dtype=np.int32))
+            self.parent_l.append(ls[ni])
+            self.pgrp_l.append(lg[ni])
+            if self.verbose:
+                print(f"depth {depth}: +{len(nk)} states, {self.n_nodes} total, {self.n_edges} edges, "
+                      f"{len(self.sigmas.rep)} sigmas, {self.sigmas.n_groups} groups", flush=True)
+            self.visited.add(nk, ids)
+            frontier = ids
+            frontier_codes = lc[ni]
+            if self.n_nodes > max_states:
+                self.truncated = True
+                self.sig_l.append(self.sigmas.known_ids(frontier_codes))  # so every node has a sigma
+                break
+
+    def _expand(self, fr: np.ndarray, frc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Step a chunk of frontier states (nodes ``fr``, codes ``frc``) with one class per group;
+        record the edges; return the successors not visited yet: (keys, codes, source, group),
+        one per key."""
+        if self.free is not None:
+            fr, frc = self.free.expand(fr, frc)
+        env = self.codec.to_state(frc)
+        sid = self.sigmas.ids(fr, frc, env)
+        self.sig_l.append(sid)
+        for col in self.collectors:
+            col.states(fr, sid)
+        all_codes, all_src, all_grp = self._successors(fr, frc, env, sid)
+        all_keys = self.codec.keys(all_codes)
+        self.e_src.append(all_src)
+        self.e_grp.append(all_grp)
+        self.e_dkey.append(all_keys)
+        self.n_edges += len(all_src)
+        uk, fi = np.unique(all_keys, return_index=True)
+        new = self.visited.lookup(uk) < 0
+        return uk[new], all_codes[fi[new]], all_src[fi[new]], all_grp[fi[new]]
+
+    def _successors(self, fr: np.ndarray, frc: np.ndarray, env: dict[str, np.ndarray],
+                    sid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(codes, source node, group) of every successor: one per (state, class group), then
+        the extra ones of a count-down from ω."""
+        sg = self.sigmas
+        gs = np.asarray(sg.g_start, dtype=np.int64)[sid]
+        gc = np.asarray(sg.g_count, dtype=np.int64)[sid]
+        rows_src_local = np.repeat(np.arange(len(fr)), gc)
+        off = np.arange(len(rows_src_local)) - np.repeat(np.cumsum(gc) - gc, gc)
+        grp = np.repeat(gs, gc) + off
+        renv = {k: a[rows_src_local] for k, a in env.items()}
+        lcodes = sg.g_codes[grp]
+        post = self.eng.successors(renv, lcodes)
+        post_codes = self.codec.to_codes(post, len(grp))
+        if self.free is not None:
+            self.free.reset(post_codes)
+        rows_src = fr[rows_src_local]
+        extra = self.omega.count_down(self.eng, frc[rows_src_local], renv, post, lcodes, post_codes, self.n_edges)
+        if not extra:
+            return post_codes, rows_src, grp
+        return (np.concatenate([post_codes, *[cc for _rr, cc in extra]]),
+                np.concatenate([rows_src, *[rows_src[rr] for rr, _cc in extra]]),
+                np.concatenate([grp, *[grp[rr] for rr, _cc in extra]]))
+
+    def graph(self) -> Graph:
+        keys = np.concatenate(self.keys_l)
+        order = np.argsort(keys)
+        dkeys_all = _cat(self.e_dkey)
+        pos = np.searchsorted(keys[order], dkeys_all)
+        pos = np.minimum(pos, len(keys) - 1)
+        found = keys[order][pos] == dkeys_all
+        dst = np.where(found, order[pos], -1)
+        grp_all = _cat(self.e_grp)
+        sg = self.sigmas
+        g_cls = _cat(sg.g_cls)
+        g_mode = _cat(sg.g_mode)
+        pgrp = np.concatenate(self.pgrp_l)
+        codec = self.codec
+        g = Graph(self.spec, codec.var_names, codec.domains, dict(self.caps), keys, np.concatenate(self.codes_l),
+                  np.concatenate(self.depth_l), np.concatenate(self.parent_l),
+                  np.where(pgrp >= 0, g_cls[np.maximum(pgrp, 0)], -1).astype(np.int32),
+                  _cat(self.e_src), g_cls[grp_all].astype(np.int32), dst, g_mode[grp_all].astype(np.int8), self.stmts,
+                  sig=_cat(self.sig_l), sig_rep=np.asarray(sg.rep, dtype=np.int64), grp=grp_all,
+                  g_start=np.asarray(sg.g_start, dtype=np.int64), g_count=np.asarray(sg.g_count, dtype=np.int64),
+                  g_cls=g_cls, g_mode=g_mode, seconds=time.perf_counter() - self.t0, truncated=self.truncated,
+                  n_sigmas=len(sg.rep), sigma_seconds=sg.seconds)
+        self.omega.finish(g)
+        for col in self.collectors:
+            col.finish(g)
+        return g
+
+
+def _explore(ab: Abstraction, props: list[tuple[str, Any]], max_states: int, caps: dict[str, int],
+             chunk_rows: int, verbose: bool, free: dict[str, list[Any]] | None = None) -> Graph:
+    """One exploration with fixed caps. ``free``: variables outside the explored component,
+    name -> alternative values (one list entry per alternative, all lists of equal length):
+    every tick, each state is stepped with each alternative for them, and they are reset to the
+    first alternative afterwards (an over-approximation used by :mod:`pss_check.compose`)."""
+    search = _Search(ab, props, caps, chunk_rows, verbose, free)
+    search.run(max_states)
+    return search.graph()
 
 
 def edge_step(g: Graph, ab: Abstraction, edge: int) -> StepResult:
