@@ -194,48 +194,52 @@ def response_violated(spec: Spec, p: Property, trace: list[Tick]) -> bool:
     return False
 
 
-def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = limits.RESPONSE_CANDIDATES,
-                    min_len: int = 0) -> Verdict:
-    """BFS over graph x monitor. Monitor value r: 0 = nothing pending, 1..N = ticks left for the
-    oldest pending obligation. An edge (a class group) may carry several (trigger, expr)
-    combinations (its classes differ only in property features): each is a monitor move.
-    At the first BFS level with a violation, up to ``candidates`` violating moves are replayed
-    from reset through the interpreter; the first that reproduces is returned (on the exact
-    graph the first one does, unless a saturated counter is involved; on an over-approximating
-    graph from :mod:`pss_check.compose`, some may not). A violation of at most ``min_len`` ticks
-    is known to be spurious (the exact search excluded it) and is not replayed."""
-    combo = g.combo_cls[p.id]  # group x 4
-    fs = g.fs_combo.get(p.id)  # node x 4, absent: no fail-safe ticks (assume: valid_inputs)
-    K = len(ab.classes)
-    N = p.within
-    n = g.n_states
-    M = N + 1
-    ok_e = g.dst >= 0
-    order = np.argsort(g.src, kind="stable")
-    starts = np.searchsorted(g.src[order], np.arange(n + 1))
-    seen = np.full(n * M, -1, dtype=np.int64)  # parent product node
-    pedge = np.full(n * M, -1, dtype=np.int64)
-    pcls = np.full(n * M, -1, dtype=np.int64)
-    seen[0] = 0
-    frontier = np.array([0], dtype=np.int64)
-    viols: list[tuple[int, int, int]] = []  # (edge, class, from product node)
-    level = 0
-    while len(frontier) and not viols:
-        level += 1
+class _MonitorProduct:
+    """The product of a graph with the response monitor of ``p`` (see :func:`response_search`):
+    product node ``state * (N + 1) + r``, explored breadth-first from (reset, 0) with parent
+    pointers. Edge ``-1 - node`` is the fail-safe self-loop of a node (class ``K``)."""
+
+    def __init__(self, g: Graph, ab: Abstraction, p: Property) -> None:
+        self.g = g
+        self.combo = g.combo_cls[p.id]  # group x 4
+        self.fs = g.fs_combo.get(p.id)  # node x 4, absent: no fail-safe ticks (assume: valid_inputs)
+        self.K = len(ab.classes)
+        self.N = p.within
+        self.M = M = self.N + 1
+        n = g.n_states
+        self.ok_e = g.dst >= 0
+        self.order = np.argsort(g.src, kind="stable")
+        self.starts = np.searchsorted(g.src[self.order], np.arange(n + 1))
+        self.seen = np.full(n * M, -1, dtype=np.int64)  # parent product node
+        self.pedge = np.full(n * M, -1, dtype=np.int64)
+        self.pcls = np.full(n * M, -1, dtype=np.int64)
+        self.seen[0] = 0
+
+    def _moves(self, frontier: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The moves from the frontier: (frontier row, edge, monitor value, class per combination
+        (rows x 4, -1: none))."""
+        g, M = self.g, self.M
         s = frontier // M
         r = frontier % M
-        cnt = starts[s + 1] - starts[s]
+        cnt = self.starts[s + 1] - self.starts[s]
         rep = np.repeat(np.arange(len(frontier)), cnt)
         off = np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-        eidx = order[np.repeat(starts[s], cnt) + off]
+        eidx = self.order[np.repeat(self.starts[s], cnt) + off]
         rr = r[rep]
-        cc = combo[g.grp[eidx]]  # rows x 4
-        nxt_l, src_l, e_l, c_l = [], [], [], []
-        if fs is not None:  # the fail-safe self-loop of every frontier node: edge -1 - node
+        cc = self.combo[g.grp[eidx]]  # rows x 4
+        if self.fs is not None:  # the fail-safe self-loop of every frontier node: edge -1 - node
             rep = np.concatenate([rep, np.arange(len(frontier))])
             eidx = np.concatenate([eidx, -1 - s])
             rr = np.concatenate([rr, r])
-            cc = np.concatenate([cc, np.where(fs[s], K, -1)])
+            cc = np.concatenate([cc, np.where(self.fs[s], self.K, -1)])
+        return rep, eidx, rr, cc
+
+    def level(self, frontier: np.ndarray, viols: list[tuple[int, int, int]], candidates: int) -> np.ndarray | None:
+        """One BFS level: the new frontier, or None when it is empty or a violating move was
+        found (appended to ``viols`` as (edge, class, from product node), up to ``candidates``)."""
+        g, N, M = self.g, self.N, self.M
+        rep, eidx, rr, cc = self._moves(frontier)
+        nxt_l, src_l, e_l, c_l = [], [], [], []
         for k in range(4):
             tr, ex = k >> 1, k & 1
             has = cc[:, k] >= 0
@@ -248,45 +252,65 @@ def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = li
                 continue
             nr = np.zeros(len(rr), dtype=np.int64) if ex else np.where(rr > 0, rr - 1, N if tr else 0)
             is_fs = eidx < 0
-            keep = has & (is_fs | ok_e[np.maximum(eidx, 0)])
+            keep = has & (is_fs | self.ok_e[np.maximum(eidx, 0)])
             dst = np.where(is_fs, -1 - eidx, g.dst[np.maximum(eidx, 0)])
             nxt_l.append(dst[keep].astype(np.int64) * M + nr[keep])
             src_l.append(frontier[rep[keep]])
             e_l.append(eidx[keep])
             c_l.append(cc[keep, k])
         if viols or not nxt_l:
-            break
+            return None
         nxt = np.concatenate(nxt_l)
-        src_p = np.concatenate(src_l)
-        ed = np.concatenate(e_l)
-        cl = np.concatenate(c_l)
         u, fi = np.unique(nxt, return_index=True)
-        new = seen[u] < 0
-        seen[u[new]] = src_p[fi[new]]
-        pedge[u[new]] = ed[fi[new]]
-        pcls[u[new]] = cl[fi[new]]
-        frontier = u[new]
+        new = self.seen[u] < 0
+        self.seen[u[new]] = np.concatenate(src_l)[fi[new]]
+        self.pedge[u[new]] = np.concatenate(e_l)[fi[new]]
+        self.pcls[u[new]] = np.concatenate(c_l)[fi[new]]
+        return u[new]
+
+    def _src_of(self, e: int) -> int:
+        return -1 - e if e < 0 else int(self.g.src[e])
+
+    def steps(self, e0: int, c0: int, node: int) -> list[tuple[int, int]]:
+        """(node, class) from reset along the parent pointers to ``node``, then the move (e0, c0)."""
+        steps: list[tuple[int, int]] = [(self._src_of(e0), c0)]
+        while node != 0:
+            e = int(self.pedge[node])
+            steps.append((self._src_of(e), int(self.pcls[node])))
+            node = int(self.seen[node])
+        steps.reverse()
+        return steps
+
+
+def response_search(g: Graph, ab: Abstraction, p: Property, candidates: int = limits.RESPONSE_CANDIDATES,
+                    min_len: int = 0) -> Verdict:
+    """BFS over graph x monitor. Monitor value r: 0 = nothing pending, 1..N = ticks left for the
+    oldest pending obligation. An edge (a class group) may carry several (trigger, expr)
+    combinations (its classes differ only in property features): each is a monitor move.
+    At the first BFS level with a violation, up to ``candidates`` violating moves are replayed
+    from reset through the interpreter; the first that reproduces is returned (on the exact
+    graph the first one does, unless a saturated counter is involved; on an over-approximating
+    graph from :mod:`pss_check.compose`, some may not). A violation of at most ``min_len`` ticks
+    is known to be spurious (the exact search excluded it) and is not replayed."""
+    mon = _MonitorProduct(g, ab, p)
+    frontier: np.ndarray | None = np.array([0], dtype=np.int64)
+    viols: list[tuple[int, int, int]] = []  # (edge, class, from product node)
+    level = 0
+    while frontier is not None and len(frontier) and not viols:
+        level += 1
+        frontier = mon.level(frontier, viols, candidates)
     if not viols:
         if g.truncated or not ab.complete:
             return Verdict(p, "unknown", detail="exploration truncated: no violation in the explored part",
                            tags=_global_tags(g))
-        return Verdict(p, "proved", detail=f"exhaustive over the graph x monitor (within {N} ticks)",
+        return Verdict(p, "proved", detail=f"exhaustive over the graph x monitor (within {p.within} ticks)",
                        tags=_global_tags(g))
     if level <= min_len:
         return Verdict(p, "unknown", detail=f"a violation of {level} ticks on an over-approximation, excluded by "
                        "the exact search", tags=_global_tags(g))
     last: Verdict | None = None
-    def src_of(e: int) -> int:
-        return -1 - e if e < 0 else int(g.src[e])
-
     for e0, c0, node in viols:
-        steps: list[tuple[int, int]] = [(src_of(e0), c0)]
-        while node != 0:
-            e = int(pedge[node])
-            steps.append((src_of(e), int(pcls[node])))
-            node = int(seen[node])
-        steps.reverse()
-        last = _confirm(g, ab, p, steps, "refuted")
+        last = _confirm(g, ab, p, mon.steps(e0, c0, node), "refuted")
         if last.replayed:
             return last
     assert last is not None

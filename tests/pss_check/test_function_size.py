@@ -15,13 +15,7 @@ ROOT = Path(pss_check.__file__).resolve().parent
 #: Functions not yet split, "module.qualname" -> their length when this test was written. Each
 #: entry is a debt: split the function and remove it here (the test fails on a stale entry, and on
 #: an entry that grew, so the list only shrinks).
-ALLOWED: dict[str, int] = {
-    # owned by the engine/evidence rework of issue 11 (explore.py, compose.py, props.py):
-    "explore._explore": 396,  # the BFS with its collectors (377 before the fail-safe class)
-    "compose.compositional": 146,  # the compositional product (an evidence source)
-    "compose.response_check": 112,
-    "props.response_search": 97,
-}
+ALLOWED: dict[str, int] = {}
 
 
 def _functions(tree: ast.Module) -> list[tuple[str, int]]:
