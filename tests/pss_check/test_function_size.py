@@ -14,7 +14,8 @@ ROOT = Path(pss_check.__file__).resolve().parent
 
 #: Functions not yet split, "module.qualname" -> their length when this test was written. Each
 #: entry is a debt: split the function and remove it here (the test fails on a stale entry, and on
-#: an entry that grew, so the list only shrinks).
+#: an entry that grew, so the list only shrinks). Empty since explore._explore, compose.compositional,
+#: compose.response_check and props.response_search were split (issue 11): keep it so.
 ALLOWED: dict[str, int] = {}
 
 
