@@ -45,7 +45,7 @@ from pss_spec.expr import (
 from pss_spec.model import Apply, Assign, If, Spec, Stmt
 
 from . import solver
-from .abstract import SymTick, Unsupported, Value
+from .abstract import SymTick, Unsupported, Value, _atoms_of
 from .show import show
 
 __all__ = ["Breakpoints", "NotExact", "ParamTick", "ParamUse", "Piece", "breakpoints", "exact_value",
@@ -245,18 +245,6 @@ def _inputs_of(spec: Spec, e: Expr) -> set[str]:
     return out
 
 
-def _atoms(sym: SymTick, t: int) -> set[int]:
-    out: set[int] = set()
-    stack = [t]
-    while stack:
-        n = sym.terms.nodes[stack.pop()]
-        if n[0] == "a":
-            out.add(int(n[1]))
-        elif n[0] in ("not", "and"):
-            stack.extend(int(c) for c in n[1:])
-    return out
-
-
 def _to_z3(sym: SymTick, t: int, tr: solver.ParamZ3Expr, memo: dict[int, Any]) -> Any:
     if t not in memo:
         n = sym.terms.nodes[t]
@@ -386,7 +374,7 @@ def _components(spec: Spec, sym: SymTick, feats: list[int]) -> list[list[int]]:
     names_of: list[set[str]] = []
     for f in feats:
         names: set[str] = set()
-        for a in _atoms(sym, f):
+        for a in _atoms_of(sym, f):
             names |= _inputs_of(spec, sym.atoms[a])
         names_of.append(names)
         ns = sorted(names)
