@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from policy.bev_input import render_inputs
+from policy.decision_memo import DecisionMemo, world_digest
 from policy.faults import FaultConfig, apply_raster_faults, fault_config
 from policy.model import ParkingModel
 from policy.target import draw_target_noise, track_target
@@ -35,9 +36,12 @@ class TransformerPolicy:
     """``act(obs, lanes) -> COMMAND_DTYPE`` with the model's own target tracking."""
 
     def __init__(self, model: ParkingModel, *, faults: FaultConfig | None = None, seed: int = 0,
-                 threads: int | None = 2, target: str = "tracked") -> None:
+                 threads: int | None = 2, target: str = "tracked", memo: DecisionMemo | None = None) -> None:
         """``target``: "tracked" (the reference: the model's own segmentation after the first
-        decision) or "ground_truth" (every decision; reference 9.9's alternative, a diagnostic)."""
+        decision) or "ground_truth" (every decision; reference 9.9's alternative, a diagnostic).
+        ``memo``: reuse the network's output for a lane input seen before (policy.decision_memo;
+        what `pss-eval` uses across configurations and speculative reruns); None: every decision
+        runs the network."""
         if target not in ("tracked", "ground_truth"):
             raise ValueError(f"target must be 'tracked' or 'ground_truth', not {target!r}")
         self.target = target
@@ -50,6 +54,7 @@ class TransformerPolicy:
         if threads is not None:
             torch.set_num_threads(threads)
         self.last_infer_s = 0.0
+        self.memo = memo
 
     # -- BatchPolicy -----------------------------------------------------------------------------
     def reset(self, world, lanes: np.ndarray) -> None:
@@ -62,8 +67,11 @@ class TransformerPolicy:
             self.drift = np.zeros((n, 2))
             self.phantom = np.zeros(n, dtype=bool)
             self.found = np.zeros(n, dtype=bool)
+            self.world_keys: list[bytes] = [b""] * n
         for i in np.asarray(lanes, dtype=np.int64):
             a = world.attempts[int(i)]
+            if self.memo is not None:
+                self.world_keys[int(i)] = world_digest(world, int(i))
             self.rngs[int(i)] = np.random.default_rng([self.seed, a.round, a.task, a.pose, a.target_index])
             self.tracked[i] = 0.0
             self.first[i] = True
@@ -74,25 +82,19 @@ class TransformerPolicy:
         from sim.vehicle import new_commands
 
         li = np.asarray(lanes, dtype=np.int64)
-        cfg, fcfg = self.cfg, self.faults
+        fcfg = self.faults
         yaw = np.deg2rad(obs.yaw[li])
-        raster, _ = render_inputs(obs.world, obs.x[li], obs.y[li], yaw, li, size_px=cfg.bev_size_px,
-                                  res_m=cfg.bev_res_m, with_label=False)
         rngs = [self.rngs[int(i)] for i in li]
-        raster = apply_raster_faults(raster, fcfg, rngs)
+        raster = None
+        if self.memo is None or fcfg.bev_noise:  # the raster faults draw first, as always
+            raster = apply_raster_faults(self._render(obs, li, yaw), fcfg, rngs)
         gt = obs.target_point[li][:, :2]
         use_gt = self.first[li] | (self.target == "ground_truth")
         point = np.where(use_gt[:, None], gt, self.tracked[li])
         point = self._point_faults(obs, li, point, rngs)
         noise = np.concatenate([draw_target_noise(r, 1) for r in rngs]) if li.size else np.zeros((0, 2), np.int64)
-        data = {"raster": torch.from_numpy(raster).to(torch.float32),
-                "target_point": torch.from_numpy(point.astype(np.float32)),
-                "target_noise": torch.from_numpy(noise),
-                "ego_motion": torch.from_numpy(obs.ego_motion[li].astype(np.float32))[:, None, :]}
-        t0 = time.perf_counter()
-        seq, seg = self.model.predict(data)
-        self.last_infer_s = time.perf_counter() - t0
-        tracked, found = track_target(seg, self.tracked[li], cfg.bev_res_m)
+        self.last_infer_s = 0.0
+        tokens, tracked, found = self._decide(obs, li, yaw, raster, point, noise)
         if fcfg.mask_loss_edge:
             lost = (obs.y[li] < fcfg.edge_y_m) & np.array([r.random() < fcfg.p_loss for r in rngs], dtype=bool)
             tracked = np.where(lost[:, None], point, tracked)
@@ -101,11 +103,57 @@ class TransformerPolicy:
         self.tracked[li] = np.where(found[:, None], tracked, point)
         self.found[li] = found
         self.first[li] = False
-        sig = detokenize(seq[:, 1:4].numpy())
+        sig = detokenize(tokens)
         cmd = new_commands(li.size)
         for k in ("throttle", "brake", "steer", "reverse"):
             cmd[k] = sig[k]
         return cmd
+
+    def _render(self, obs, li: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        raster, _ = render_inputs(obs.world, obs.x[li], obs.y[li], yaw, li, size_px=self.cfg.bev_size_px,
+                                  res_m=self.cfg.bev_res_m, with_label=False)
+        return raster
+
+    def _decide(self, obs, li: np.ndarray, yaw: np.ndarray, raster: np.ndarray | None, point: np.ndarray,
+                noise: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tokens (B, 3), tracked points (B, 2), found (B,)), from the memo where it has them."""
+        prev = self.tracked[li]
+        if self.memo is None:
+            return self._forward(obs, li, yaw, raster, point, noise, prev)
+        keys = DecisionMemo.keys(
+            [self.world_keys[int(i)] for i in li],
+            [np.asarray(obs.x[li], np.float64), np.asarray(obs.y[li], np.float64), np.asarray(yaw, np.float64),
+             np.asarray(obs.ego_motion[li], np.float32), point.astype(np.float32), np.asarray(noise, np.int64),
+             np.asarray(prev, np.float64)],
+            raster if self.faults.bev_noise else None)
+        cached = self.memo.lookup(keys)
+        tokens = np.zeros((li.size, 3), np.int64)
+        tracked = np.zeros((li.size, 2))
+        found = np.zeros(li.size, dtype=bool)
+        for k, c in enumerate(cached):
+            if c is not None:
+                tokens[k], tracked[k], found[k] = c
+        m = np.flatnonzero([c is None for c in cached])
+        if m.size:
+            t, tr, f = self._forward(obs, li[m], yaw[m], raster[m] if raster is not None else None,
+                                     point[m], noise[m], prev[m])
+            tokens[m], tracked[m], found[m] = t, tr, f
+            self.memo.store([keys[j] for j in m], t, tr, f)
+        return tokens, tracked, found
+
+    def _forward(self, obs, li: np.ndarray, yaw: np.ndarray, raster: np.ndarray | None, point: np.ndarray,
+                 noise: np.ndarray, prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if raster is None:
+            raster = self._render(obs, li, yaw)
+        data = {"raster": torch.from_numpy(raster).to(torch.float32),
+                "target_point": torch.from_numpy(point.astype(np.float32)),
+                "target_noise": torch.from_numpy(noise),
+                "ego_motion": torch.from_numpy(obs.ego_motion[li].astype(np.float32))[:, None, :]}
+        t0 = time.perf_counter()
+        seq, seg = self.model.predict(data)
+        self.last_infer_s += time.perf_counter() - t0
+        tracked, found = track_target(seg, prev, self.cfg.bev_res_m)
+        return seq[:, 1:4].numpy().astype(np.int64), tracked, found
 
     def _point_faults(self, obs, li: np.ndarray, point: np.ndarray, rngs: list[np.random.Generator]) -> np.ndarray:
         fcfg = self.faults
@@ -152,6 +200,7 @@ def load_model(path: str | Path | None = None) -> ParkingModel:
 
 
 def make_policy(faults: str | None = None, seed: int = 0, checkpoint: str | Path | None = None,
-                target: str = "tracked") -> TransformerPolicy:
-    """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` call."""
-    return TransformerPolicy(load_model(checkpoint), faults=fault_config(faults), seed=seed, target=target)
+                target: str = "tracked", memo: bool = False) -> TransformerPolicy:
+    """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` (with ``memo=True``) call."""
+    return TransformerPolicy(load_model(checkpoint), faults=fault_config(faults), seed=seed, target=target,
+                             memo=DecisionMemo() if memo else None)

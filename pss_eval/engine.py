@@ -6,9 +6,10 @@ state the previous attempt ended in (reference 6.2), so the attempts form a chai
 sequence (`exec_mode="sequential"`, as `sim.evaluate` does), each attempt is a one-lane batch.
 The default, `exec_mode="speculative"`, computes the same chain with lanes:
 
-1. every attempt whose start state is not known yet is guessed (the initial state, or the final
-   state its predecessor reached in the latest run); all guessed attempts run as lanes of one
-   batch, each shield lane restored to its guessed start state;
+1. every attempt whose start state is not known yet is guessed (`_guess`: its predecessor's
+   guessed start, with the variables the predecessor's latest run changed taken from that
+   run's final state); all guessed attempts run as lanes of one batch, each shield lane
+   restored to its guessed start state;
 2. each lane's final shield state is taken after its last decision (`BatchShield.snapshot`);
 3. a forward sweep accepts attempt i when its start equals attempt i-1's accepted final state
    (attempt 0 starts from the unit's given state); every attempt after the first mismatch is
@@ -111,6 +112,8 @@ class UnitResult:
     wall_s: float
     modes: tuple[str, ...]
     variables: tuple[str, ...]
+    memo_hits: int = 0  # lane decisions answered by the policy's decision memo in this run
+    memo_misses: int = 0  # lane decisions that ran the network
 
     @property
     def final(self) -> StateKey | None:
@@ -123,9 +126,11 @@ _LOTS: dict[tuple[bool, bool], LotMap] = {}
 _SPECS: dict[ShieldSpec, Any] = {}
 
 
-def build_policy(name: str, faults: str | None, seed: int, checkpoint: str | None = None) -> BatchPolicy:
+def build_policy(name: str, faults: str | None, seed: int, checkpoint: str | None = None,
+                 memo: bool = True) -> BatchPolicy:
     """`sim.cli.load_policy_factory(name)` called with the `faults`, `seed` and `checkpoint`
-    it accepts (faults or a checkpoint it does not accept are an error)."""
+    it accepts (faults or a checkpoint it does not accept are an error), and `memo` where it
+    takes one (the transformer: `policy.decision_memo`, reused by every unit of this process)."""
     from sim.cli import load_policy_factory
 
     factory = load_policy_factory(name)
@@ -141,6 +146,8 @@ def build_policy(name: str, faults: str | None, seed: int, checkpoint: str | Non
         if "checkpoint" not in params:
             raise ValueError(f"policy {name!r} takes no checkpoint")
         kw["checkpoint"] = checkpoint
+    if "memo" in params:
+        kw["memo"] = memo
     return factory(**kw)
 
 
@@ -281,6 +288,14 @@ class _Unit:
         return out
 
     def run(self) -> UnitResult:
+        memo = getattr(self.policy, "memo", None)
+        h0, m0 = (memo.hits, memo.misses) if memo is not None else (0, 0)
+        res = self._run()
+        if memo is not None:
+            res.memo_hits, res.memo_misses = memo.hits - h0, memo.misses - m0
+        return res
+
+    def _run(self) -> UnitResult:
         t0 = time.perf_counter()
         task = self.task
         n = len(task.attempts)
@@ -319,9 +334,9 @@ class _Unit:
     def _speculate(self, first: StateKey | None, cache: dict[RunKey, AttemptResult]
                    ) -> tuple[list[AttemptResult], int]:
         n = len(self.task.attempts)
-        latest: dict[int, StateKey | None] = {}
+        latest: dict[int, AttemptResult] = {}
         for (i, _s), r in cache.items():
-            latest.setdefault(i, r.final)
+            latest.setdefault(i, r)
         passes = 0
         while True:
             todo: list[int] = []
@@ -338,14 +353,25 @@ class _Unit:
                 todo.append(i)
                 starts.append(start)
                 exact = False
-                start = latest.get(i, self.initial)  # the guess for the next attempt
+                start = _guess(latest.get(i), start)  # the guess for the next attempt
             if not todo:
                 return chain, passes
             passes += 1
             self._pass(len(todo))
             for r in self.run_lanes(todo, starts):
                 cache[(r.index, r.start)] = r
-                latest[r.index] = r.final
+                latest[r.index] = r
+
+
+def _guess(prev: AttemptResult | None, start: StateKey | None) -> StateKey | None:
+    """The guessed final state of an attempt about to run from `start`, from its latest run
+    (`prev`, from another start): each variable that run changed takes the value it ended
+    with, each it left alone keeps `start`'s value. An attempt that never sets a latch passes
+    the carried one on; one that sets it sets it from any start. Without a previous run the
+    state is guessed to pass through unchanged. Only a guess: acceptance is exact (step 3)."""
+    if prev is None or start is None or prev.start is None or prev.final is None:
+        return start if prev is None else prev.final
+    return tuple(f if f != s0 else s for f, s0, s in zip(prev.final, prev.start, start, strict=True))
 
 
 def run_unit(task: UnitTask, progress: Progress | None = None) -> UnitResult:

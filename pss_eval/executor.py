@@ -5,6 +5,13 @@ extra, imported only then).
 An executor runs ``fn(*args, progress_queue)`` somewhere and hands back results as they
 finish; workers report progress by putting ``(unit_id, event, value)`` on the queue, which the
 driver drains to update its progress bars.
+
+Affinity: a unit may name an ``affinity`` key and an estimated ``cost``. The local process
+executor gives each of its ``jobs`` workers a process of its own and sends every unit with the
+same key to the same worker (the first unit of a key to the worker with the least estimated
+work), so a per-process cache keyed the same way — the transformer's decision memo, one per
+(policy, faults, seed, checkpoint) — serves all of them; units without a key go to the least
+loaded worker. Ray schedules as it likes (its workers share nothing).
 """
 
 from __future__ import annotations
@@ -31,8 +38,9 @@ class StudyExecutor(Protocol):
     queue: ProgressQueue
     workers: int | None  # parallel workers, None when unknown (a cluster)
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
-        """Start ``fn(*args, self.queue)``; returns a handle."""
+    def submit(self, fn: Callable[..., Any], *args: Any, affinity: str | None = None, cost: float = 1.0) -> Any:
+        """Start ``fn(*args, self.queue)``; returns a handle. ``affinity``/``cost``: a hint, see
+        the module docstring."""
 
     def wait_any(self, handles: Sequence[Any], timeout: float) -> list[Any]:
         """The handles among ``handles`` that have finished (waits at most ``timeout`` s)."""
@@ -52,19 +60,27 @@ class LocalExecutor:
         self.jobs = jobs
         self.workers: int | None = jobs
         self._manager: Any = None
-        self._pool: Executor
+        self._pools: list[Executor]
         if jobs == 1:
             self.name = "local (1 thread)"
-            self._pool = ThreadPoolExecutor(max_workers=1)
+            self._pools = [ThreadPoolExecutor(max_workers=1)]
             self.queue: ProgressQueue = queue_mod.Queue()
         else:
             self.name = f"local ({jobs} processes)"
             self._manager = mp.Manager()
             self.queue = self._manager.Queue()
-            self._pool = ProcessPoolExecutor(max_workers=jobs)
+            self._pools = [ProcessPoolExecutor(max_workers=1) for _ in range(jobs)]
+        self._load = [0.0] * len(self._pools)  # estimated work sent to each worker
+        self._home: dict[str, int] = {}  # affinity key -> worker
+        self.placement: list[tuple[str | None, int]] = []  # (affinity, worker) of each submission
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
-        return self._pool.submit(fn, *args, self.queue)
+    def submit(self, fn: Callable[..., Any], *args: Any, affinity: str | None = None,
+               cost: float = 1.0) -> Future[Any]:
+        least = min(range(len(self._pools)), key=lambda k: (self._load[k], k))
+        w = least if affinity is None else self._home.setdefault(affinity, least)
+        self._load[w] += cost
+        self.placement.append((affinity, w))
+        return self._pools[w].submit(fn, *args, self.queue)
 
     def wait_any(self, handles: Sequence[Future[Any]], timeout: float) -> list[Future[Any]]:
         done, _ = wait(handles, timeout=timeout, return_when=FIRST_COMPLETED)
@@ -74,7 +90,8 @@ class LocalExecutor:
         return handle.result()
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        for pool in self._pools:
+            pool.shutdown(wait=True, cancel_futures=True)
         if self._manager is not None:
             self._manager.shutdown()
 
@@ -103,7 +120,8 @@ class RayExecutor:
         self.queue: ProgressQueue = self._queue
         self._remote: dict[Callable[..., Any], Any] = {}
 
-    def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
+    def submit(self, fn: Callable[..., Any], *args: Any, affinity: str | None = None, cost: float = 1.0) -> Any:
+        del affinity, cost  # Ray places tasks itself
         if fn not in self._remote:
             self._remote[fn] = self._ray.remote(fn)
         return self._remote[fn].remote(*args, self.queue)

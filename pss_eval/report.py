@@ -110,7 +110,7 @@ def build_summary(res: StudyResult, argv: Sequence[str] | None = None) -> dict[s
             "avg": rows["per_slot"]["Avg"], "per_slot": rows["per_slot"], "per_round": rows["per_round"],
             "interference": run.interference.summary() if run.interference is not None else None,
             "execution": {"passes": run.passes, "lanes_run": run.lanes_run, "unit_runs": run.unit_runs,
-                          "busy_s": run.busy_s},
+                          "busy_s": run.busy_s, "memo_hits": run.memo_hits, "memo_misses": run.memo_misses},
             "paper": PAPER.get(name),
         }
     for a, b in comparisons(res):
@@ -275,6 +275,16 @@ def _figures(out: Path, doc: dict[str, Any]) -> list[str]:
     return ["pareto.png", "tsr_bars.png"]
 
 
+def _memo_line(cfgs: dict[str, Any]) -> str:
+    hits = sum(c["execution"]["memo_hits"] for c in cfgs.values())
+    total = hits + sum(c["execution"]["memo_misses"] for c in cfgs.values())
+    if not total:
+        return ""
+    return (f" The policy's decision memo (`policy.decision_memo`) answered {hits} of {total} lane decisions "
+            f"({100 * hits / total:.1f} %) without a forward pass, so the AIT column (act time per decision) "
+            "is amortised; the paper's AIT at batch 1 is `benchmarks/bench_policy.py`'s.")
+
+
 def _markdown(doc: dict[str, Any], res: StudyResult, files: list[str]) -> str:
     m = doc["meta"]
     cfgs = doc["configs"]
@@ -285,7 +295,7 @@ def _markdown(doc: dict[str, Any], res: StudyResult, files: list[str]) -> str:
         f"Policy `{m['policy']}`, seed {m['seed']}, {m['rounds']} round(s) x {m['tasks']} slots x poses = "
         f"{m['attempts_per_configuration']} attempts per configuration, paired across configurations. "
         f"Shield state: {m['shield_state']}; execution: {m['exec_mode']} on {m['executor']}; "
-        f"wall time {m['wall_s']:.1f} s.",
+        f"wall time {m['wall_s']:.1f} s.{_memo_line(cfgs)}",
         "",
         "## Headline",
         "",

@@ -57,6 +57,8 @@ class ConfigRun:
     lanes_run: int  # attempt simulations, speculative reruns included
     unit_runs: int  # units submitted, reruns included
     busy_s: float  # summed wall time of the units' runs
+    memo_hits: int = 0  # lane decisions the policy's decision memo answered (no forward pass)
+    memo_misses: int = 0  # lane decisions that ran the network
 
 
 @dataclass
@@ -93,6 +95,8 @@ class _Unit:
     passes: int = 0
     lanes_run: int = 0
     busy_s: float = 0.0
+    memo_hits: int = 0
+    memo_misses: int = 0
 
     @property
     def uid(self) -> str:
@@ -162,13 +166,18 @@ def run_study(plan: StudyPlan, executor: StudyExecutor, *, progress: bool = True
     chained = {c.name: c.shield is not None and plan.shield_state == "carried" for c in plan.configs}
     bars = _Bars(plan.configs, {c.name: len(attempts) for c in plan.configs}, len(units), progress)
     pending: dict[Any, _Unit] = {}
+    seen_keys: set[str] = set()
 
     def submit(u: _Unit, first_start: Any) -> None:
         task = UnitTask(u.uid, plan.policy, u.config.faults, plan.seed, u.config.shield, u.attempts,
                         first_start=first_start, shield_state=plan.shield_state, exec_mode=plan.exec_mode,
                         lamp_posts=plan.lamp_posts, curbs=plan.curbs, checkpoint=plan.checkpoint,
                         cache=dict(u.cache))
-        u.inflight = executor.submit(_work, task)
+        key = repr((plan.policy, u.config.faults, plan.seed, plan.checkpoint))
+        # the first unit of a policy key fills that worker's decision memo; later ones mostly reuse it
+        cost = 0.25 if key in seen_keys else 1.0
+        seen_keys.add(key)
+        u.inflight = executor.submit(_work, task, affinity=key, cost=cost)
         u.submitted += 1
         pending[u.inflight] = u
 
@@ -209,6 +218,8 @@ def run_study(plan: StudyPlan, executor: StudyExecutor, *, progress: bool = True
                 u.passes += res.passes
                 u.lanes_run += res.lanes_run
                 u.busy_s += res.wall_s
+                u.memo_hits += res.memo_hits
+                u.memo_misses += res.memo_misses
                 resolve(u.config.name)
         _drain(executor.queue, bars)
     finally:
@@ -224,7 +235,8 @@ def run_study(plan: StudyPlan, executor: StudyExecutor, *, progress: bool = True
                 inter.add(a.interference)
         runs[c.name] = ConfigRun(c, [a.record for a in chain], inter, sum(u.passes for u in us),
                                  sum(u.lanes_run for u in us), sum(u.submitted for u in us),
-                                 sum(u.busy_s for u in us))
+                                 sum(u.busy_s for u in us), sum(u.memo_hits for u in us),
+                                 sum(u.memo_misses for u in us))
     return StudyResult(plan, runs, slots, lot.eval.attempts_per_slot, attempts, time.perf_counter() - t0,
                        executor.name, {"rounds_per_unit": rpu, "units_per_configuration": n_units})
 

@@ -9,7 +9,7 @@ import math
 import pytest
 
 from pss_eval.configs import standard_configs
-from pss_eval.engine import ShieldSpec, UnitTask, run_unit
+from pss_eval.engine import AttemptResult, ShieldSpec, UnitTask, run_unit
 from pss_eval.executor import LocalExecutor
 from pss_eval.study import StudyPlan, run_study
 from sim.evaluate import EvalConfig, evaluate
@@ -88,3 +88,17 @@ def test_one_unit_for_all_rounds_gives_the_same_records():
         ex.close()
     assert res.meta == {"rounds_per_unit": 2, "units_per_configuration": 1}
     assert [_fields(r) for r in res.runs["carry"].records] == want
+
+
+def test_guess_keeps_what_an_attempt_changed_and_passes_on_the_rest():
+    from pss_eval.engine import _guess
+
+    prev = AttemptResult(0, (0, 0.0, False), (0, 0.7, False), None, None)  # type: ignore[arg-type]
+    # the previous run (from another start) set the second variable: it is set again;
+    # the others it left alone, so they carry this start's values
+    assert _guess(prev, (3, 0.0, True)) == (3, 0.7, True)
+    assert _guess(None, (3, 0.0, True)) == (3, 0.0, True)  # no run yet: passed through
+    # the released supervisor's steer latch: the pss.yaml case that took n passes with the old
+    # guess (the predecessor's final from the initial state) needs 2
+    same = AttemptResult(0, (0, 0.0), (0, 0.0), None, None)  # type: ignore[arg-type]
+    assert _guess(same, (0, 0.7)) == (0, 0.7)
