@@ -33,7 +33,29 @@ from .explore import Graph, _explore
 from .props import Verdict, response_search
 from .sigma import SigmaEngine, failsafe_ids
 
-__all__ = ["Compositional", "compositional", "response_check"]
+__all__ = ["CompositionContext", "Compositional", "compositional", "response_check"]
+
+
+@dataclass(frozen=True)
+class CompositionContext:
+    """What :func:`compositional` found, for the cones and component graphs built on it: the
+    components (topological order) and how they read each other, and each component's exploration."""
+
+    comps: list[list[str]]               # the components' variables, in topological order
+    comp_of: dict[str, int]              # variable -> its component
+    dg: nx.DiGraph                       # u -> v: v's update depends on u
+    reps: list[list[dict[str, Any]]]     # component -> representative states (its variables)
+    init: dict[str, Any]                 # variable -> its reset value
+    eng: SigmaEngine                     # the term DAG of every property's predicates
+    var_names: list[str]                 # the state variables, in the engine's order
+    pred_vars: list[set[str]]            # state predicate -> the variables it reads
+    graphs: list[Graph]                  # component -> its exploration (its upstream components free)
+    row_of: list[np.ndarray]             # component -> component state -> its row (predicate valuation)
+    pred_comp: list[int]                 # state predicate -> the component it reads (-1: none)
+    ancestors: list[list[int]]           # component -> its upstream components
+    caps: dict[str, int]                 # the counters' saturation caps of the exploration
+    #: cones explored on it (:func:`pss_check.reach.closed_cone`, :func:`pss_check.reach.free_cone`)
+    cones: dict[tuple[Any, ...], Graph | None] = field(default_factory=dict)
 
 
 @dataclass
@@ -46,8 +68,9 @@ class Compositional:
     reason: str = ""
     #: response id -> what the cone explorations of :func:`response_check` did (for the report)
     response_log: dict[str, list[str]] = field(default_factory=dict)
-    #: internal: the decomposition, reused by :func:`response_check` and :mod:`pss_check.reach`
-    ctx: dict[str, Any] = field(default_factory=dict, repr=False)
+    #: the decomposition and the components' explorations, reused by :func:`response_check`,
+    #: :mod:`pss_check.reach` and :mod:`pss_check.sources` (None where the decomposition failed)
+    ctx: CompositionContext | None = field(default=None, repr=False)
     #: statement id -> its pc holds for some product sigma x class (False: dead, soundly)
     stmt_possible: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     #: mode index -> some product sigma x class reports it (False: never entered, soundly)
@@ -246,10 +269,9 @@ def compositional(ab: Abstraction, props: list[tuple[str, Any]], caps: dict[str,
             return out
         out.component_states.append(part.graph.n_states)
         parts.append(part)
-    out.ctx = {"comps": d.comps, "comp_of": d.comp_of, "dg": d.dg, "reps": [p.reps for p in parts],
-               "init": d.init, "eng": d.eng, "vars": d.vars_, "pred_vars": d.pred_vars,
-               "graphs": [p.graph for p in parts], "row_of": [p.row_of for p in parts],
-               "pred_comp": pred_comp, "ancestors": [p.ancestors for p in parts], "caps": dict(caps)}
+    out.ctx = CompositionContext(d.comps, d.comp_of, d.dg, [p.reps for p in parts], d.init, d.eng, d.vars_,
+                                 d.pred_vars, [p.graph for p in parts], [p.row_of for p in parts], pred_comp,
+                                 [p.ancestors for p in parts], dict(caps))
     sizes = [len(p.rows) for p in parts]
     out.product_sigmas = total = int(np.prod(sizes)) if sizes else 1
     if total > max_product:
@@ -290,15 +312,16 @@ class _Cones:
     def __init__(self, ab: Abstraction, comp: Compositional, p: Any, caps: dict[str, int], max_states: int,
                  max_alts: int, min_len: int) -> None:
         ctx = comp.ctx
+        assert ctx is not None
         self.ab, self.p, self.caps = ab, p, caps
         self.max_states, self.max_alts, self.min_len = max_states, max_alts, min_len
-        self.comps: list[list[str]] = ctx["comps"]
-        self.comp_of: dict[str, int] = ctx["comp_of"]
-        self.dg: nx.DiGraph = ctx["dg"]
-        self.reps: list[list[dict[str, Any]]] = ctx["reps"]
-        self.init: dict[str, Any] = ctx["init"]
-        eng: SigmaEngine = ctx["eng"]
-        self.vars_: list[str] = ctx["vars"]
+        self.comps: list[list[str]] = ctx.comps
+        self.comp_of: dict[str, int] = ctx.comp_of
+        self.dg: nx.DiGraph = ctx.dg
+        self.reps: list[list[dict[str, Any]]] = ctx.reps
+        self.init: dict[str, Any] = ctx.init
+        eng: SigmaEngine = ctx.eng
+        self.vars_: list[str] = ctx.var_names
         vset = set(self.vars_)
         term = dict(eng.props)
         read = _term_vars(eng, term[p.id], vset) | _term_vars(eng, term[p.id + "/trigger"], vset)
@@ -405,7 +428,7 @@ def response_check(ab: Abstraction, comp: Compositional, p: Any, caps: dict[str,
     ``min_len``: the exact search found no violation of up to this many ticks, so a shorter
     violation on the cone is spurious and is not replayed.
     """
-    if not comp.ctx:
+    if comp.ctx is None:
         return None
     cones = _Cones(ab, comp, p, caps, max_states, max_alts, min_len)
     for joint in cones.tries():

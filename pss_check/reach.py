@@ -36,6 +36,7 @@ import numpy as np
 
 from . import limits
 from .abstract import Abstraction
+from .compose import CompositionContext
 from .explore import Graph
 
 __all__ = ["REPLAY_TICKS", "CounterResult", "LiveResult", "counters", "dead_code", "liveness", "modes",
@@ -57,7 +58,7 @@ def dead_code(ab: Abstraction, g: Graph, comp: Any) -> list[tuple[str, str, list
             out.append(("dead", "exact", []))
         elif comp is not None and len(comp.stmt_possible) and not comp.stmt_possible[sid]:
             out.append(("dead", "compositional", []))
-        elif comp is not None and comp.ctx:
+        elif comp is not None and comp.ctx is not None:
             st, cls = stmt_by_cone(ab, comp, sid)
             out.append((st, "cone", cls))
         else:
@@ -84,10 +85,10 @@ def mode_by_cone(ab: Abstraction, comp: Any, m: int) -> list[int]:
     on a cone, replayed), or []."""
     from pss_spec.model import Apply
     spec = ab.spec
-    if comp is None or not comp.ctx:
+    if comp is None or comp.ctx is None:
         return []
     name = spec.modes[m]
-    whole = closed_cone(ab, comp, set(range(len(comp.ctx["comps"]))))
+    whole = closed_cone(ab, comp, set(range(len(comp.ctx.comps))))
     if whole is not None and whole.modes_seen[m]:
         e = np.nonzero(whole.mode == m)[0]
         if len(e):
@@ -96,7 +97,7 @@ def mode_by_cone(ab: Abstraction, comp: Any, m: int) -> list[int]:
             res = run_classes(ab, cls)
             if res is not None and int(res.mode[0]) == m:
                 return cls
-    g0 = comp.ctx["graphs"][0]
+    g0 = comp.ctx.graphs[0]
     for sid, (s, _l) in enumerate(g0.stmts):
         if isinstance(s, Apply) and spec.output_by_name[s.output].state == name:
             st, cls = stmt_by_cone(ab, comp, sid)
@@ -169,7 +170,7 @@ def _cycle_of(cg: Graph, v: str) -> tuple[list[int], list[int]]:
 def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
     spec = ab.spec
     out: list[CounterResult] = []
-    ctx = comp.ctx if comp is not None else {}
+    ctx = comp.ctx if comp is not None else None
     for var in spec.variables:
         if var.kind != "counter":
             continue
@@ -178,9 +179,9 @@ def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
         graphs: list[tuple[str, Graph]] = []
         if not g.truncated:
             graphs.append(("exact", g))
-        elif ctx:
-            ci = ctx["comp_of"][v]
-            graphs.append(("component", ctx["graphs"][ci]))
+        elif ctx is not None:
+            ci = ctx.comp_of[v]
+            graphs.append(("component", ctx.graphs[ci]))
             graphs.append(("exact", g))
         res = CounterResult(v, "unknown", reason="the exact search is truncated and no decomposition")
         for src, cg in graphs:
@@ -212,7 +213,7 @@ def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
                 break
             res = CounterResult(v, "unknown", src, prefix=prefix, cycle=cyc, values=vals,
                                 reason="the incrementing cycle of the over-approximation does not replay")
-        if res.verdict == "unknown" and ctx and len(ctx["graphs"][ctx["comp_of"][v]].keys) <= 5_000:
+        if res.verdict == "unknown" and ctx is not None and len(ctx.graphs[ctx.comp_of[v]].keys) <= 5_000:
             cone = _counter_cone(ab, comp, v)
             if cone is not None:
                 if not len(cone.omega_nodes.get(v, [])):
@@ -231,9 +232,9 @@ def _counter_cone(ab: Abstraction, comp: Any, v: str, max_cap: int = limits.MAX_
     """The upstream-closed cone of v's component (exact projection), its cap doubled while v
     reaches the cap without an incrementing cycle (as :func:`pss_check.explore.explore` does)."""
     ctx = comp.ctx
-    caps = dict(ctx["caps"])
+    caps = dict(ctx.caps)
     while True:
-        cg = closed_cone(ab, comp, {ctx["comp_of"][v]}, caps)
+        cg = closed_cone(ab, comp, {ctx.comp_of[v]}, caps)
         if cg is None or not len(cg.omega_nodes.get(v, [])) or _cycle_of(cg, v)[1] or caps[v] * 2 > max_cap:
             return cg
         caps[v] *= 2
@@ -280,8 +281,8 @@ def _component_traps(comp: Any) -> list[np.ndarray]:
     ever reports the default mode again)."""
     ctx = comp.ctx
     out = []
-    for ci, cg in enumerate(ctx["graphs"]):
-        good = comp.default_rows[ci][ctx["row_of"][ci]]
+    for ci, cg in enumerate(ctx.graphs):
+        good = comp.default_rows[ci][ctx.row_of[ci]]
         ok = good.copy()
         valid = cg.dst >= 0
         src, dst = cg.src[valid], cg.dst[valid]
@@ -301,7 +302,7 @@ def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = limits.LIV
         ok = _exact_ok(g)
         bad = np.nonzero(~ok)[0]
         return LiveResult("traps" if len(bad) else "all-return", bad.tolist(), int(ok.sum()))
-    if comp is None or not comp.ctx or not len(comp.default_rows):
+    if comp is None or comp.ctx is None or not len(comp.default_rows):
         return LiveResult("unknown", n_ok=-1, reason="exact search truncated and no compositional decomposition")
     ctx = comp.ctx
     traps = _component_traps(comp)
@@ -314,8 +315,8 @@ def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = limits.LIV
     for ci, tr in enumerate(traps):
         if not tr.any():
             continue
-        cg = ctx["graphs"][ci]
-        cols = [g.var_names.index(v) for v in ctx["comps"][ci]]
+        cg = ctx.graphs[ci]
+        cols = [g.var_names.index(v) for v in ctx.comps[ci]]
         bad_keys = {tuple(r) for r in cg.codes[tr][:, cols].tolist()}
         cand = np.nonzero(~ok)[0]
         real += [int(n) for n, r in zip(cand.tolist(), g.codes[cand][:, cols].tolist(), strict=True)
@@ -328,8 +329,8 @@ def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = limits.LIV
         cone = closed_cone(ab, comp, {ci})
         if cone is None:
             continue
-        cg = ctx["graphs"][ci]
-        members = ctx["comps"][ci]
+        cg = ctx.graphs[ci]
+        members = ctx.comps[ci]
         cols = [cone.var_names.index(v) for v in members]
         bad_keys = {tuple(r) for r in cg.codes[tr][:, cols].tolist()}
         hit = [n for n, r in enumerate(cone.codes[:, cols].tolist()) if tuple(r) in bad_keys]
@@ -353,10 +354,10 @@ def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = limits.LIV
 
 def _calming_class(ab: Abstraction, comp: Any, max_classes: int) -> int:
     ctx = comp.ctx
-    eng = ctx["eng"]
+    eng = ctx.eng
     spec = ab.spec
-    vars_: list[str] = ctx["vars"]
-    init = ctx["init"]
+    vars_: list[str] = ctx.var_names
+    init = ctx.init
     z = spec.modes.index(spec.default_state)
     # candidates: classes reporting the default mode from reset
     env0 = {v: np.array([init[v]]) for v in vars_}
@@ -374,13 +375,13 @@ def _calms(ab: Abstraction, comp: Any, c: int, ci: int, fixed: dict[str, Any],
     """Components ci.. reach fixed states under class c (for every combination of the upstream
     fixed states), and every combination of fixed states reports the default mode under c."""
     ctx = comp.ctx
-    comps: list[list[str]] = ctx["comps"]
+    comps: list[list[str]] = ctx.comps
     if ci == len(comps):
-        eng = ctx["eng"]
-        env = {v: np.array([fixed.get(v, ctx["init"][v])]) for v in ctx["vars"]}
+        eng = ctx.eng
+        env = {v: np.array([fixed.get(v, ctx.init[v])]) for v in ctx.var_names}
         m = eng.evaluate(eng.sigma_bits(env, 1))
         return int(eng.mode_of(m, 1)[0, c]) == ab.spec.modes.index(ab.spec.default_state)
-    anc = [v for a in ctx["ancestors"][ci] for v in comps[a]]
+    anc = [v for a in ctx.ancestors[ci] for v in comps[a]]
     key = (ci, *[fixed[v] for v in anc])
     if key not in memo:
         memo[key] = _component_fixed(ab, comp, ci, comps[ci], c, fixed)
@@ -402,14 +403,14 @@ def _component_fixed(ab: Abstraction, comp: Any, ci: int, members: list[str], c:
     repeated, its upstream components held at their fixed states (``fixed``); None if some
     run may cycle among other states (a cycle that only counts a counter down at its cap is
     spurious)."""
-    cg: Graph = comp.ctx["graphs"][ci]
+    cg: Graph = comp.ctx.graphs[ci]
     explored = _component_runs(comp.ctx, cg, members, c, fixed)
     if explored is None:
         return None
     return _terminal_fixed_states(cg, members, *explored)
 
 
-def _component_runs(ctx: dict[str, Any], cg: Graph, members: list[str], c: int, fixed: dict[str, Any]
+def _component_runs(ctx: CompositionContext, cg: Graph, members: list[str], c: int, fixed: dict[str, Any]
                     ) -> tuple[dict[_CState, int], list[_CEdge]] | None:
     """The graph of component states reached under class c repeated, from every state of the
     component graph ``cg``: (state -> discovery index, edges); None where the saturation is not exact."""
@@ -436,16 +437,16 @@ def _component_runs(ctx: dict[str, Any], cg: Graph, members: list[str], c: int, 
     return seen, edges
 
 
-def _batch_branches(ctx: dict[str, Any], cg: Graph, members: list[str], c: int, fixed: dict[str, Any],
+def _batch_branches(ctx: CompositionContext, cg: Graph, members: list[str], c: int, fixed: dict[str, Any],
                     batch: list[_CState]) -> list[list[tuple[_CState, str]]] | None:
     """Per component state of ``batch``: its successors under class c (the other variables at
     ``fixed`` or reset), saturated at the caps; None where the saturation is not exact."""
-    eng = ctx["eng"]
-    init = ctx["init"]
-    caps: dict[str, int] = ctx["caps"]
+    eng = ctx.eng
+    init = ctx.init
+    caps: dict[str, int] = ctx.caps
     n = len(batch)
     arr = np.array(batch, dtype=np.int64).reshape(n, len(members))
-    env = {v: np.array([fixed.get(v, init[v])] * n) for v in ctx["vars"]}
+    env = {v: np.array([fixed.get(v, init[v])] * n) for v in ctx.var_names}
     for k, v in enumerate(members):
         env[v] = np.array([cg.decode(v, int(x)) for x in arr[:, k]])
     memo = eng.evaluate(eng.sigma_bits(env, n))
@@ -546,17 +547,17 @@ def closed_cone(ab: Abstraction, comp: Any, comp_ids: set[int], caps: dict[str, 
     ctx = comp.ctx
     closed = set(comp_ids)
     for c in comp_ids:
-        closed |= set(ctx["ancestors"][c])
-    if float(np.prod([float(len(ctx["graphs"][c].keys)) for c in closed])) > max_states:
+        closed |= set(ctx.ancestors[c])
+    if float(np.prod([float(len(ctx.graphs[c].keys)) for c in closed])) > max_states:
         return None
-    caps = dict(ctx["caps"] if caps is None else caps)
+    caps = dict(ctx.caps if caps is None else caps)
     key = (tuple(sorted(closed)), tuple(sorted(caps.items())))
-    cache = ctx.setdefault("cones", {})
+    cache = ctx.cones
     if key not in cache:
-        members = {v for c in closed for v in ctx["comps"][c]}
-        others = [v for v in ctx["vars"] if v not in members]
+        members = {v for c in closed for v in ctx.comps[c]}
+        others = [v for v in ctx.var_names if v not in members]
         cg = _explore(ab, [], max_states, caps, limits.CHUNK_ROWS, False,
-                      free={v: [ctx["init"][v]] for v in others} if others else None)
+                      free={v: [ctx.init[v]] for v in others} if others else None)
         cache[key] = None if cg.truncated or cg.omega_unsound else cg
     out: Graph | None = cache[key]
     return out
@@ -572,27 +573,27 @@ def free_cone(ab: Abstraction, comp: Any, comp_ids: set[int], max_alts: int = li
     ctx = comp.ctx
     closed = set(comp_ids)
     for c in comp_ids:
-        closed |= set(ctx["ancestors"][c])
-    srcs = {c for c in closed if not ctx["ancestors"][c]}
+        closed |= set(ctx.ancestors[c])
+    srcs = {c for c in closed if not ctx.ancestors[c]}
     joint = closed - srcs or closed
     free_c = sorted(closed - joint)
     key = ("free", tuple(sorted(joint)))
-    cache = ctx.setdefault("cones", {})
+    cache = ctx.cones
     if key not in cache:
-        reps = ctx["reps"]
+        reps = ctx.reps
         n_alt = int(np.prod([len(reps[c]) for c in free_c])) if free_c else 1
-        if n_alt > max_alts or len(joint) == len(ctx["comps"]):
+        if n_alt > max_alts or len(joint) == len(ctx.comps):
             cache[key] = None
             return None
         alts = list(itertools.product(*[reps[c] for c in free_c])) or [()]
-        members = {v for c in joint for v in ctx["comps"][c]}
-        others = [v for v in ctx["vars"] if v not in members]
+        members = {v for c in joint for v in ctx.comps[c]}
+        others = [v for v in ctx.var_names if v not in members]
         free: dict[str, list[Any]] = {v: [] for v in others}
         for combo in alts:
             merged = {k: val for part in combo for k, val in part.items()}
             for v in others:
-                free[v].append(merged.get(v, ctx["init"][v]))
-        cg = _explore(ab, [], max_states, dict(ctx["caps"]), limits.CHUNK_ROWS, False,
+                free[v].append(merged.get(v, ctx.init[v]))
+        cg = _explore(ab, [], max_states, dict(ctx.caps), limits.CHUNK_ROWS, False,
                       free=free if others else None)
         cache[key] = None if cg.truncated or cg.omega_unsound else cg
     out: Graph | None = cache[key]
@@ -604,9 +605,9 @@ def stmt_by_cone(ab: Abstraction, comp: Any, sid: int) -> tuple[str, list[int]]:
     ("live", classes from reset whose last tick runs it — replayed), ("dead", []) or ("unknown", [])."""
     from .compose import _term_vars
     ctx = comp.ctx
-    eng = ctx["eng"]
-    read = _term_vars(eng, eng.pcs[sid], set(ctx["vars"]))
-    cs = {ctx["comp_of"][v] for v in read}
+    eng = ctx.eng
+    read = _term_vars(eng, eng.pcs[sid], set(ctx.var_names))
+    cs = {ctx.comp_of[v] for v in read}
     fc = free_cone(ab, comp, cs)
     if fc is not None:
         if fc.stmt_node[sid] < 0:
