@@ -11,9 +11,11 @@ from pss_spec.printer import show
 
 from . import limits
 from .abstract import Abstraction, Unsupported, abstract
-from .exact import SOURCE, ExactGraph, decide_counter, decide_mode, decide_property, decide_stmt
+from .evidence import CounterQuery, ModeQuery, PropertyQuery, ReturnQuery, StmtQuery
+from .exact import SOURCE, ExactGraph
 from .explore import Graph, explore
-from .props import Tick, Verdict, check_property, replay
+from .props import Tick, Verdict, replay
+from .sources import COMPOSITIONAL, CONE, EXACT, GRAPH, CounterBound, CounterPattern, Sources, Traps, sources_for
 
 __all__ = ["ANALYSES", "Finding", "Result", "run_check"]
 
@@ -144,31 +146,31 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = li
     # the exact fallback: the whole graph, explored only if an analysis below is left unknown
     exact = ExactGraph(ab, max_states=exact_max_states) \
         if g.truncated and ab.complete and not ab.problems and exact_max_states > 0 else None
-    loc0 = _spec_loc(spec)
+    src = sources_for(g, ab, comp, exact, max_states)
     if "reach" in only:
         findings.append(Finding("note", "reach", f"{g.n_states} reachable discrete states, {g.n_edges} "
                                 f"transitions over {len(ab.classes)} input classes ({len(ab.features)} features)"
                                 + (" [over-approximate: saturated " + ", ".join(stats["saturated"]) + "]"
-                                   if stats["saturated"] else ""), loc0,
+                                   if stats["saturated"] else ""), _spec_loc(spec),
                                 [f"feature: {f}" for f in ab.feature_text]))
 
     def overlaps() -> bool:
         _overlaps(g, ab, findings)
         return False
 
-    phases = [("reach", lambda: _modes(g, ab, comp, findings, exact)),
-              ("dead", lambda: _dead(g, ab, comp, findings, exact)),
+    phases = [("reach", lambda: _modes(g, ab, src, findings)),
+              ("dead", lambda: _dead(g, ab, src, findings)),
               ("overlap", overlaps),
-              ("counters", lambda: _counters(g, ab, comp, findings, exact)),
-              ("liveness", lambda: _liveness(g, ab, comp, findings))]
+              ("counters", lambda: _counters(g, ab, src, findings)),
+              ("liveness", lambda: _liveness(g, ab, src, findings))]
     for name, run in phases:
         unknown |= _phase(timings, name, exact, run if name in only else lambda: False)
-    t_resp: list[float] = []
+    t_resp = src.cone_seconds
     unknown |= _phase(timings, "properties", exact, lambda: "properties" in only and _properties(
-        g, ab, comp, exact, max_states, findings, verdicts, t_resp))
-    if t_resp:
-        timings["properties"] -= t_resp[0]
-        timings["compositional response"] = t_resp[0]
+        g, src, findings, verdicts))
+    if (t_resp := src.cone_seconds - t_resp):
+        timings["properties"] -= t_resp
+        timings["compositional response"] = t_resp
     if exact is not None and exact.ran:
         _exact_note(exact, findings, stats, timings)
     findings.sort(key=Finding.sort_key)
@@ -207,60 +209,34 @@ def _exact_note(exact: ExactGraph, findings: list[Finding], stats: dict[str, Any
     timings["exact"] = exact.seconds
 
 
-def _properties(g: Graph, ab: Abstraction, comp: Any, exact: ExactGraph | None, max_states: int,
-                findings: list[Finding], verdicts: list[Verdict], t_resp_out: list[float]) -> bool:
-    """Every property's verdict: the exact search within its budget, then the cone or the
-    compositional product, then the whole exact graph; True if some verdict stays unknown.
-    The cones' time for responses goes to ``t_resp_out`` (when there is any)."""
+def _properties(g: Graph, src: Sources, findings: list[Finding], verdicts: list[Verdict]) -> bool:
+    """Every property's verdict (:func:`pss_check.evidence.decide` on a :class:`PropertyQuery`):
+    the response cone, the exact search within its budget, the compositional product, the whole
+    exact graph; True if some verdict stays unknown (its detail then says why, source by source)."""
     spec = g.spec
     unknown = False
-    t_resp = 0.0
     for p in spec.properties:
-        v2 = None
-        if p.kind == "response" and comp is not None and ab.complete and not g.omega_unsound:
-            # the cone decides a response (proof, or a replayed shortest counterexample:
-            # its shortest over-approximate violation is a lower bound); the exact graph
-            # is searched only when the cone leaves it open
-            from .compose import response_check
-            t3 = time.perf_counter()
-            v2 = response_check(ab, comp, p, g.caps, max_states=max_states)
-            t_resp += time.perf_counter() - t3
-        v = v2 if v2 is not None else check_property(g, ab, p)
-        if v.verdict == "unknown" and comp is not None and comp.result.get(p.id) == "holds" \
-                and not g.omega_unsound and ab.complete:
-            v = Verdict(p, "proved" if p.kind == "invariant" else "unreachable",
-                        detail=f"compositional proof: holds on all {comp.product_sigmas} products of the "
-                        f"components' state-predicate valuations x all {len(ab.classes)} input classes "
-                        f"(components {comp.components}, {comp.component_states} states)",
-                        tags=["compositional"])
-        if v.verdict == "unknown" and p.kind == "response" and comp is not None:
-            v.detail += "; compositional: " + "; ".join(comp.response_log.get(p.id, []))
-        if v.verdict == "unknown" and exact is not None:
-            v = _exact_verdict(exact, p, v)
+        d = src.decide(PropertyQuery(p))
+        answer = d.witness or d.proof
+        if answer is not None:
+            v: Verdict = answer.data
+        else:
+            base = d.note_of(GRAPH)
+            assert base is not None  # the search always says why it left a property open
+            v = base.data
+            for name, n in d.notes:
+                if name != GRAPH:
+                    v.detail += "; " + n.text
         verdicts.append(v)
         unknown |= v.verdict == "unknown"
         findings.append(_property_finding(spec, p, v))
-    if t_resp:
-        t_resp_out.append(t_resp)
     return unknown
 
 
-def _exact_verdict(exact: ExactGraph, p: Any, v: Verdict) -> Verdict:
-    """The whole exact graph's verdict of a property the fast path left unknown (or ``v``, told why not)."""
-    got = decide_property(exact, p)
-    if got is None:
-        v.detail += f"; {SOURCE}: {_undecided(exact)}"
-        return v
-    exact.decided.append(f"property {p.id}")
-    return got
 
 
-def _undecided(exact: ExactGraph) -> str:
-    if exact.reason:
-        return exact.reason
-    if exact.unsound:
-        return f"no proof: the saturation of {', '.join(exact.unsound)} is unsound"
-    return "undecided (the response monitor's product ran past the budget, or the counterexample does not replay)"
+
+
 
 
 def _property_finding(spec: Spec, p: Any, v: Verdict) -> Finding:
@@ -285,31 +261,28 @@ def _trace_of(g: Graph, ab: Abstraction, node: int, cls: int | None = None) -> l
     return replay(g.spec, [dict(ab.classes[c].inputs) for _n, c in steps])
 
 
-def _modes(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding], exact: ExactGraph | None = None) -> bool:
-    from .reach import mode_by_cone, modes
+def _modes(g: Graph, ab: Abstraction, src: Sources, findings: list[Finding]) -> bool:
+    """Operational states entered (witnessed) or never entered (excluded): :class:`ModeQuery`."""
     spec = g.spec
     unknown = False
     entered = []
-    for st, (status, e) in zip(spec.states, [modes(g, comp)[spec.modes.index(s.name)] for s in spec.states],
-                               strict=True):
-        if status == "entered":
-            ticks = int(g.depth[g.src[e]]) + 1 if e >= 0 else 0
-            entered.append(f"{st.name} (first after {ticks} ticks)")
-        elif status == "never":
-            src = "exact search" if not g.truncated else "compositional over-approximation: no product sigma x class"
-            findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
-                                    f"({st.title}) is never entered ({src})", st.loc,
-                                    data={"state": st.name, "exact": not g.truncated}))
-        elif (wit := mode_by_cone(ab, comp, spec.modes.index(st.name))):
-            entered.append(f"{st.name} (first after at most {len(wit)} ticks, found on a cone, replayed)")
-        elif exact is not None and (got := decide_mode(exact, spec.modes.index(st.name))) is not None:
-            exact.decided.append(f"mode {st.name}")
-            if got[0] == "entered":
-                entered.append(f"{st.name} (first after {len(got[1])} ticks, found on the {SOURCE}, replayed)")
+    for st in spec.states:
+        d = src.decide(ModeQuery(spec.modes.index(st.name), st.name))
+        if d.witness is not None:
+            if d.decided_by == GRAPH:
+                entered.append(f"{st.name} (first after {d.witness.data} ticks)")
+            elif d.decided_by == CONE:
+                entered.append(f"{st.name} (first after at most {len(d.witness.classes)} ticks, found on a cone, "
+                               "replayed)")
             else:
-                findings.append(Finding("warning", "never-entered", f"operational state {st.name} ({st.title}) "
-                                        f"is never entered ({SOURCE})", st.loc, data={"state": st.name,
-                                                                                     "exact": True}))
+                entered.append(f"{st.name} (first after {len(d.witness.classes)} ticks, found on the {SOURCE}, "
+                               "replayed)")
+        elif d.proof is not None:
+            how = {GRAPH: "exact search", EXACT: SOURCE}.get(
+                d.decided_by or "", "compositional over-approximation: no product sigma x class")
+            findings.append(Finding("warning", "never-entered", f"operational state {st.name} "
+                                    f"({st.title}) is never entered ({how})", st.loc,
+                                    data={"state": st.name, "exact": d.decided_by == EXACT or not g.truncated}))
         else:
             unknown = True
             findings.append(Finding("warning", "unknown", f"operational state {st.name}: entered? unknown (not "
@@ -322,50 +295,57 @@ def _modes(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding], exact:
     return unknown
 
 
-def _dead(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding], exact: ExactGraph | None = None) -> bool:
-    from .reach import dead_code
+#: how a dead statement's finding names the source that excluded it
+_DEAD_HOW = {GRAPH: "", COMPOSITIONAL: " (compositional: its condition is false on every product of the components' "
+             "reachable predicate valuations x every input class)",
+             CONE: " (its upstream-closed cone, explored exactly, never enables it)",
+             EXACT: f" (the {SOURCE} never runs it)"}
+
+
+def _dead(g: Graph, ab: Abstraction, src: Sources, findings: list[Finding]) -> bool:
+    """Statements that run (witnessed deeper than the search: a note), never run or unknown
+    (:class:`StmtQuery`); overrides that run without effect (the search's last writers)."""
     spec = g.spec
-    status = dead_code(ab, g, comp)
     unknown = False
     for sid, (s, label) in enumerate(g.stmts):
         what = (f"apply {s.output}" if isinstance(s, Apply) else
                 f"update {s.target}" if isinstance(s, Assign) else "if")
-        st, src, wit = status[sid]
-        if st == "unknown" and exact is not None and (got := decide_stmt(exact, sid)) is not None:
-            exact.decided.append(label)
-            st, src, wit = got[0], "packed", got[1]
-        if st == "live" and src in ("cone", "packed"):
-            where = "a cone of its components" if src == "cone" else f"the {SOURCE}"
+        d = src.decide(StmtQuery(sid, label))
+        if d.witness is not None and d.decided_by in (CONE, EXACT):
+            wit = list(d.witness.classes)
+            where = "a cone of its components" if d.decided_by == CONE else f"the {SOURCE}"
             findings.append(Finding("note", "live-code", f"{label}: '{what}' executes (deeper than the exact "
                                     f"search: {len(wit)} ticks, found on {where}, replayed)",
                                     _stmt_loc(s), ["inputs from reset:", *trace_table(
                                         spec, replay(spec, [dict(ab.classes[c].inputs) for c in wit]))],
                                     {"rule": label, "ticks": len(wit)}))
-        if st == "dead":
-            how = {"exact": "", "compositional": " (compositional: its condition is false on every product of "
-                   "the components' reachable predicate valuations x every input class)",
-                   "cone": " (its upstream-closed cone, explored exactly, never enables it)",
-                   "packed": f" (the {SOURCE} never runs it)"}[src]
-            findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute{how}",
-                                    _stmt_loc(s), data={"rule": label, "exact": not g.truncated}))
-        elif st == "unknown":
+        if d.proof is not None:
+            findings.append(Finding("warning", "dead-code", f"{label}: '{what}' can never execute"
+                                    f"{_DEAD_HOW[d.decided_by or '']}", _stmt_loc(s),
+                                    data={"rule": label, "exact": not g.truncated}))
+        elif not d.known:
             unknown = True
             findings.append(Finding("warning", "unknown", f"{label}: '{what}': can it execute? unknown (not run "
                                     "within the exact search's depth, possible in the compositional "
                                     "over-approximation)", _stmt_loc(s), data={"rule": label}))
         if isinstance(s, Apply) and g.stmt_node[sid] >= 0 and not g.truncated:
-            o = spec.output_by_name[s.output]
-            wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer]
-            if o.assigns and not wins:
-                from .explore import tick_step
-                res = tick_step(g, ab, int(g.stmt_node[sid]), int(g.stmt_cls[sid]))
-                winners = sorted({g.stmts[int(res.last_writer[a.target][0])][1] for a in o.assigns
-                                  if res.last_writer[a.target][0] >= 0})
-                findings.append(Finding("warning", "dead-override",
-                                        f"{label}: override {s.output} runs but never takes effect: every channel "
-                                        f"it writes is always overwritten later (e.g. by {', '.join(winners)})",
-                                        _stmt_loc(s), data={"output": s.output}))
+            _dead_override(g, ab, sid, s, label, findings)
     return unknown
+
+
+def _dead_override(g: Graph, ab: Abstraction, sid: int, s: Apply, label: str, findings: list[Finding]) -> None:
+    """An override that runs but whose every channel is always overwritten later in the tick."""
+    o = g.spec.output_by_name[s.output]
+    wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer]
+    if o.assigns and not wins:
+        from .explore import tick_step
+        res = tick_step(g, ab, int(g.stmt_node[sid]), int(g.stmt_cls[sid]))
+        winners = sorted({g.stmts[int(res.last_writer[a.target][0])][1] for a in o.assigns
+                          if res.last_writer[a.target][0] >= 0})
+        findings.append(Finding("warning", "dead-override",
+                                f"{label}: override {s.output} runs but never takes effect: every channel "
+                                f"it writes is always overwritten later (e.g. by {', '.join(winners)})",
+                                _stmt_loc(s), data={"output": s.output}))
 
 
 def _writer(s: Any) -> str:
@@ -397,83 +377,103 @@ def _overlaps(g: Graph, ab: Abstraction, findings: list[Finding]) -> None:
                                  "trace": [t.inputs for t in trace], "out": last.outputs[ch]}))
 
 
-def _counters(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding], exact: ExactGraph | None = None) -> bool:
-    from .reach import REPLAY_TICKS, counters
+def _counters(g: Graph, ab: Abstraction, src: Sources, findings: list[Finding]) -> bool:
+    """Counters bounded (excluded growth) or unbounded (a replayed growing pattern): :class:`CounterQuery`."""
+    from .reach import REPLAY_TICKS
     spec = g.spec
     unknown = False
     bounded = []
-    for r in counters(ab, g, comp):
-        var = spec.variable_by_name[r.counter]
-        if r.verdict == "unbounded":
-            pre = replay(spec, [dict(ab.classes[c].inputs) for c in r.prefix])
-            det = [f"input pattern ({r.source} graph): the {len(r.prefix)} ticks below from reset, then repeat "
-                   f"the {len(r.cycle)}-tick cycle forever:", *trace_table(spec, pre),
-                   *[f"  repeat: {fmt_inputs(spec, ab.classes[c].inputs)}" for c in r.cycle],
-                   f"replayed from reset through the generated Shield for {REPLAY_TICKS} ticks: {r.counter} = "
-                   f"{r.values[-1]} (after ticks 50/100/150/200: "
-                   f"{', '.join(str(r.values[k - 1]) for k in (50, 100, 150, 200) if k <= len(r.values))})"]
-            cap = g.caps.get(r.counter)
-            findings.append(Finding("warning", "unbounded-counter",
-                                    f"counter {r.counter} can grow without bound (a cycle of ticks increments it "
-                                    f"forever; replayed: {r.values[-1]} after {REPLAY_TICKS} ticks)"
-                                    + (f"; exploration saturates it at {cap} (= '{cap} or more'), verdicts "
-                                       f"through those states are tagged saturated:{r.counter}" if cap else ""),
-                                    var.loc, det,
-                                    {"counter": r.counter, "cap": cap, "unbounded": True, "source": r.source,
-                                     "pattern": [ab.classes[c].inputs for c in r.cycle],
-                                     "prefix": [ab.classes[c].inputs for c in r.prefix],
-                                     "replayed": r.values[-1]}))
-        elif r.verdict == "bounded":
-            bounded.append(f"{r.counter} <= {r.bound}" + (f" ({r.reason})" if r.reason else ""))
-        elif exact is not None and (got := decide_counter(exact, r.counter)) is not None:
-            exact.decided.append(f"counter {r.counter}")
-            bounded.append(f"{r.counter} <= {got[0]} ({got[1] or SOURCE})")
+    for var in spec.variables:
+        if var.kind != "counter":
+            continue
+        d = src.decide(CounterQuery(var.name))
+        if d.witness is not None:
+            pat: CounterPattern = d.witness.data
+            findings.append(_unbounded(g, ab, var, pat, REPLAY_TICKS))
+        elif d.proof is not None:
+            b: CounterBound = d.proof.data
+            if d.decided_by == EXACT:
+                bounded.append(f"{var.name} <= {b.bound} ({b.reason or SOURCE})")
+            else:
+                bounded.append(f"{var.name} <= {b.bound}" + (f" ({b.reason})" if b.reason else ""))
         else:
             unknown = True
-            findings.append(Finding("warning", "unknown", f"counter {r.counter}: bounded? unknown ({r.reason})",
-                                    var.loc, data={"counter": r.counter}))
+            reason = d.notes[-1][1].text if d.notes else "the exact search is truncated and no decomposition"
+            findings.append(Finding("warning", "unknown", f"counter {var.name}: bounded? unknown ({reason})",
+                                    var.loc, data={"counter": var.name}))
     if bounded:
-        src = "exact graph" if not g.truncated else "component graphs / upstream-closed cones"
-        findings.append(Finding("note", "bounded-counters", f"bounded counters ({src}): " + ", ".join(bounded),
+        what = "exact graph" if not g.truncated else "component graphs / upstream-closed cones"
+        findings.append(Finding("note", "bounded-counters", f"bounded counters ({what}): " + ", ".join(bounded),
                                 _spec_loc(spec), data={"bounded": bounded}))
     return unknown
 
 
-def _liveness(g: Graph, ab: Abstraction, comp: Any, findings: list[Finding]) -> bool:
-    from .reach import liveness
+def _unbounded(g: Graph, ab: Abstraction, var: Any, r: CounterPattern, replay_ticks: int) -> Finding:
+    """The finding of a counter that grows on the replayed input pattern ``r``."""
     spec = g.spec
-    lr = liveness(ab, g, comp)
+    pre = replay(spec, [dict(ab.classes[c].inputs) for c in r.prefix])
+    det = [f"input pattern ({r.source} graph): the {len(r.prefix)} ticks below from reset, then repeat "
+           f"the {len(r.cycle)}-tick cycle forever:", *trace_table(spec, pre),
+           *[f"  repeat: {fmt_inputs(spec, ab.classes[c].inputs)}" for c in r.cycle],
+           f"replayed from reset through the generated Shield for {replay_ticks} ticks: {var.name} = "
+           f"{r.values[-1]} (after ticks 50/100/150/200: "
+           f"{', '.join(str(r.values[k - 1]) for k in (50, 100, 150, 200) if k <= len(r.values))})"]
+    cap = g.caps.get(var.name)
+    return Finding("warning", "unbounded-counter",
+                   f"counter {var.name} can grow without bound (a cycle of ticks increments it "
+                   f"forever; replayed: {r.values[-1]} after {replay_ticks} ticks)"
+                   + (f"; exploration saturates it at {cap} (= '{cap} or more'), verdicts "
+                      f"through those states are tagged saturated:{var.name}" if cap else ""),
+                   var.loc, det,
+                   {"counter": var.name, "cap": cap, "unbounded": True, "source": r.source,
+                    "pattern": [ab.classes[c].inputs for c in r.cycle],
+                    "prefix": [ab.classes[c].inputs for c in r.prefix],
+                    "replayed": r.values[-1]})
+
+
+def _liveness(g: Graph, ab: Abstraction, src: Sources, findings: list[Finding]) -> bool:
+    """States from which the default state never returns (:class:`ReturnQuery`), and totality."""
+    spec = g.spec
     z = spec.default_state
     unknown = False
-    if lr.verdict == "traps" and lr.trap_path:
-        trace = replay(spec, [dict(ab.classes[c].inputs) for c in lr.trap_path])
-        findings.append(Finding("warning", "no-return", f"reachable states from which {z} can never be reached "
-                                f"again (compositional: {lr.reason} cannot reach a tick of {z} in its component "
-                                "graph; reached for real, deeper than the exact search, by the ticks below)",
-                                spec.states[0].loc, ["reached by:", *trace_table(spec, trace)], {"count": -1}))
-    elif lr.verdict == "traps":
-        b = min(lr.traps, key=lambda n: int(g.depth[n]))
-        trace = _trace_of(g, ab, b)
-        how = "" if not g.truncated else " (compositional: a component state that cannot reach a tick of " \
-            f"{z} in its component graph; the example is a real state of the exact search)"
-        findings.append(Finding("warning", "no-return", f"{len(lr.traps)} reachable states from which "
-                                f"{z} can never be reached again{how}", spec.states[0].loc,
-                                [f"e.g. {fmt_state(g.state(b))}, reached by:", *trace_table(spec, trace)],
-                                {"count": len(lr.traps)}))
-    elif lr.verdict == "all-return":
+    d = src.decide(ReturnQuery())
+    if d.witness is not None:
+        findings.append(_no_return(g, ab, d.witness.data))
+    elif d.proof is not None:
         det = []
-        if lr.calm_class >= 0:
-            calm = fmt_inputs(spec, ab.classes[lr.calm_class].inputs)
-            det = [f"proof (compositional): repeating the input class {calm} "
+        calm: int = d.proof.data
+        if calm >= 0:
+            det = [f"proof (compositional): repeating the input class {fmt_inputs(spec, ab.classes[calm].inputs)} "
                    "drives every component to a fixed state (upstream first; a counter only counting down at its "
                    f"cap leaves it), and their product reports {z}"]
         findings.append(Finding("note", "no-return", f"{z} is reachable again from every reachable state",
                                 spec.states[0].loc, det, data={"count": 0}))
     else:
         unknown = True
+        reason = d.notes[0][1].text if d.notes else "exact search truncated and no compositional decomposition"
         findings.append(Finding("warning", "unknown", f"states from which {z} can never be reached again: "
-                                f"unknown ({lr.reason})", spec.states[0].loc, data={"count": -1}))
+                                f"unknown ({reason})", spec.states[0].loc, data={"count": -1}))
     # totality: the sequential semantics is total by construction (no rule applies -> default)
     findings.append(Finding("note", "totality", f"total by construction: a tick where no rule applies "
                             f"reports the default state {z}", Loc(spec.file, 1, 1)))
     return unknown
+
+
+def _no_return(g: Graph, ab: Abstraction, t: Traps) -> Finding:
+    """The finding of reachable trap states: reached on a cone (``t.trap_path``) or explored."""
+    spec = g.spec
+    z = spec.default_state
+    if t.trap_path:
+        trace = replay(spec, [dict(ab.classes[c].inputs) for c in t.trap_path])
+        return Finding("warning", "no-return", f"reachable states from which {z} can never be reached "
+                       f"again (compositional: {t.reason} cannot reach a tick of {z} in its component "
+                       "graph; reached for real, deeper than the exact search, by the ticks below)",
+                       spec.states[0].loc, ["reached by:", *trace_table(spec, trace)], {"count": -1})
+    b = min(t.nodes, key=lambda n: int(g.depth[n]))
+    trace = _trace_of(g, ab, b)
+    how = "" if not g.truncated else " (compositional: a component state that cannot reach a tick of " \
+        f"{z} in its component graph; the example is a real state of the exact search)"
+    return Finding("warning", "no-return", f"{len(t.nodes)} reachable states from which "
+                   f"{z} can never be reached again{how}", spec.states[0].loc,
+                   [f"e.g. {fmt_state(g.state(b))}, reached by:", *trace_table(spec, trace)],
+                   {"count": len(t.nodes)})

@@ -52,7 +52,10 @@ The other limits:
 ``FREE_MAX_ALTS``              4 096       free alternatives of a cone with free source components
                                            (reach.free_cone, compose.response_check)
 ``RESPONSE_CANDIDATES``        64          candidate triggers tried by props.response_search
-``LIVENESS_MAX_CLASSES``       64          input classes tried to drive the components home (reach.liveness)
+``LIVENESS_MAX_CLASSES``       64          input classes tried to drive the components home
+                                           (reach.calming_class, sources.CompositionalSource)
+``COUNTER_CONE_MAX_COMPONENT`` 5 000       component states above which a counter's upstream-closed cone
+                                           is not explored (sources.ConeSource)
 ``MAX_CAP``                    1 024       largest saturation bound tried for a counter (explore, the
                                            counter cones of reach)
 ``UNCAPPED_COUNTER_MAX``       65 535      a counter's domain top when no cap is given (explore)
@@ -81,6 +84,7 @@ __all__ = [
     "COMPONENT_MAX_STATES",
     "COMPOSITIONAL_MAX_PRODUCT",
     "CONE_MAX_STATES",
+    "COUNTER_CONE_MAX_COMPONENT",
     "DIFF_CHUNK_ROWS",
     "DIFF_COUNTER_BITS",
     "DIFF_MAX_CAP",
@@ -123,6 +127,7 @@ COMPOSITIONAL_MAX_PRODUCT = 200_000
 FREE_MAX_ALTS = 4_096
 RESPONSE_CANDIDATES = 64
 LIVENESS_MAX_CLASSES = 64
+COUNTER_CONE_MAX_COMPONENT = 5_000
 MAX_CAP = 1024
 UNCAPPED_COUNTER_MAX = 65_535
 REPLAY_TICKS = 200

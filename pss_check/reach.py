@@ -1,6 +1,7 @@
-"""Reachability analyses (issue 4 section 3) that stay sound when the exact BFS is truncated.
+"""Graph algorithms behind the reachability evidence (issue 4 section 3): cones, counter cycles, traps.
 
-Two sound sources are combined:
+They stay sound when the exact BFS is truncated; :mod:`pss_check.sources` wraps them as sources
+of evidence and :func:`pss_check.evidence.decide` combines them:
 
 * the exact BFS (:class:`pss_check.explore.Graph`) **witnesses**: every statement that ran, mode
   reported, counter value reached or state that returned to the default mode in the explored
@@ -8,8 +9,10 @@ Two sound sources are combined:
 * the compositional decomposition (:class:`pss_check.compose.Compositional`) **over-approximates**:
   a statement whose pc is false on every product sigma x class is dead, a mode no product sigma
   x class reports is never entered, a component state that cannot reach (in its component
-  graph) a state compatible with a default-mode tick is a trap for every real state projecting
-  onto it.
+  graph) a state compatible with a default-mode tick (:func:`component_traps`) is a trap for
+  every real state projecting onto it;
+* upstream-closed cones (:func:`closed_cone`, :func:`free_cone`) decide statements, modes,
+  counters and trap states on an exact projection, their witnesses replayed from reset.
 
 Unbounded counters: a cycle of ticks that increments the counter at its cap (ω) in the exact or
 a component graph gives an input pattern; the pattern is replayed from reset through the
@@ -28,7 +31,6 @@ each of them, repeating c reaches the default mode.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
 from typing import Any
 
 import networkx as nx
@@ -39,45 +41,12 @@ from .abstract import Abstraction
 from .compose import CompositionContext
 from .explore import Graph
 
-__all__ = ["REPLAY_TICKS", "CounterResult", "LiveResult", "counters", "dead_code", "liveness", "modes",
-           "shield_replay_counter"]
+__all__ = ["REPLAY_TICKS", "calming_class", "closed_cone", "component_traps", "counter_cone", "cycle_of",
+           "exact_ok", "free_cone", "grows", "mode_by_cone", "run_classes", "shield_replay_counter", "stmt_by_cone",
+           "trap_path_by_cone"]
 
 #: ticks of the generated-Shield replay of an unbounded-counter pattern
 REPLAY_TICKS = limits.REPLAY_TICKS
-
-
-def dead_code(ab: Abstraction, g: Graph, comp: Any) -> list[tuple[str, str, list[int]]]:
-    """Statement id -> (status, source, witness classes): "live" (the exact search ran it, or a
-    replayed run of its upstream-closed cone), "dead" (the exact search is complete, its pc is
-    false on every product sigma, or on the exact cone), or "unknown"."""
-    out: list[tuple[str, str, list[int]]] = []
-    for sid in range(len(g.stmts)):
-        if g.stmt_node[sid] >= 0:
-            out.append(("live", "exact", []))
-        elif not g.truncated:
-            out.append(("dead", "exact", []))
-        elif comp is not None and len(comp.stmt_possible) and not comp.stmt_possible[sid]:
-            out.append(("dead", "compositional", []))
-        elif comp is not None and comp.ctx is not None:
-            st, cls = stmt_by_cone(ab, comp, sid)
-            out.append((st, "cone", cls))
-        else:
-            out.append(("unknown", "", []))
-    return out
-
-
-def modes(g: Graph, comp: Any) -> list[tuple[str, int]]:
-    """Mode index -> ("entered", first edge) | ("never", -1) | ("unknown", -1)."""
-    out: list[tuple[str, int]] = []
-    for m in range(len(g.spec.modes)):
-        if g.modes_seen[m]:
-            e = np.nonzero(g.mode == m)[0]
-            out.append(("entered", int(e[np.argmin(g.depth[g.src[e]])]) if len(e) else -1))
-        elif not g.truncated or (comp is not None and len(comp.mode_possible) and not comp.mode_possible[m]):
-            out.append(("never", -1))
-        else:
-            out.append(("unknown", -1))
-    return out
 
 
 def mode_by_cone(ab: Abstraction, comp: Any, m: int) -> list[int]:
@@ -108,18 +77,6 @@ def mode_by_cone(ab: Abstraction, comp: Any, m: int) -> list[int]:
     return []
 
 
-@dataclass
-class CounterResult:
-    counter: str
-    verdict: str                    # unbounded | bounded | unknown
-    source: str = ""                # exact | component
-    bound: int = -1                 # bounded: an upper bound (the largest value the graph holds)
-    prefix: list[int] = field(default_factory=list)   # classes from reset to the cycle
-    cycle: list[int] = field(default_factory=list)    # classes of the cycle (repeated)
-    values: list[int] = field(default_factory=list)   # the counter after each replayed tick
-    reason: str = ""
-
-
 def shield_replay_counter(spec: Any, ab: Abstraction, var: str, prefix: list[int], cycle: list[int],
                           ticks: int = REPLAY_TICKS) -> list[int]:
     """Replay prefix + cycle repeated (``ticks`` ticks in all) from reset through the generated
@@ -136,14 +93,14 @@ def shield_replay_counter(spec: Any, ab: Abstraction, var: str, prefix: list[int
     return vals
 
 
-def _grows(vals: list[int], n_prefix: int, period: int) -> bool:
+def grows(vals: list[int], n_prefix: int, period: int) -> bool:
     """The counter increases by at least 1 per repetition of the cycle, every repetition."""
     marks = vals[n_prefix - 1::period] if n_prefix else [0, *vals[period - 1::period]]
     return len(marks) >= 3 and all(b > a for a, b in itertools.pairwise(marks)) and \
         vals[-1] >= len(marks) - 1
 
 
-def _cycle_of(cg: Graph, v: str) -> tuple[list[int], list[int]]:
+def cycle_of(cg: Graph, v: str) -> tuple[list[int], list[int]]:
     """A reachable cycle of ticks that increments v at its cap and never leaves the cap (so
     never resets it): (classes from reset to the cycle, classes of the cycle), or ([], [])."""
     j = cg.var_names.index(v)
@@ -167,90 +124,19 @@ def _cycle_of(cg: Graph, v: str) -> tuple[list[int], list[int]]:
     return [], []
 
 
-def counters(ab: Abstraction, g: Graph, comp: Any) -> list[CounterResult]:
-    spec = ab.spec
-    out: list[CounterResult] = []
-    ctx = comp.ctx if comp is not None else None
-    for var in spec.variables:
-        if var.kind != "counter":
-            continue
-        v = var.name
-        j = g.var_names.index(v)
-        graphs: list[tuple[str, Graph]] = []
-        if not g.truncated:
-            graphs.append(("exact", g))
-        elif ctx is not None:
-            ci = ctx.comp_of[v]
-            graphs.append(("component", ctx.graphs[ci]))
-            graphs.append(("exact", g))
-        res = CounterResult(v, "unknown", reason="the exact search is truncated and no decomposition")
-        for src, cg in graphs:
-            om = cg.omega_nodes.get(v, np.zeros(0, dtype=np.int64))
-            if cg.truncated:  # a truncated graph only witnesses (an incrementing cycle, replayed)
-                prefix, cyc = _cycle_of(cg, v) if len(om) else ([], [])
-                if cyc:
-                    vals = shield_replay_counter(spec, ab, v, prefix, cyc)
-                    if _grows(vals, len(prefix), len(cyc)):
-                        res = CounterResult(v, "unbounded", src, prefix=prefix, cycle=cyc, values=vals)
-                        break
-                continue
-            if not len(om):
-                bound = int(max(cg.decode(v, int(c)) for c in np.unique(cg.codes[:, j])))
-                res = CounterResult(v, "bounded", src, bound=bound)
-                break
-            prefix, cyc = _cycle_of(cg, v)
-            if not cyc:
-                if src == "exact":  # complete graph: every run increments it at the cap finitely often
-                    res = CounterResult(v, "bounded", src, bound=cg.caps[v],
-                                        reason=f"reaches the cap {cg.caps[v]}, no cycle of ticks increments it there")
-                    break
-                res = CounterResult(v, "unknown", src, bound=cg.caps[v],
-                                    reason=f"reaches its cap {cg.caps[v]} without an incrementing cycle")
-                continue
-            vals = shield_replay_counter(spec, ab, v, prefix, cyc)
-            if _grows(vals, len(prefix), len(cyc)):
-                res = CounterResult(v, "unbounded", src, prefix=prefix, cycle=cyc, values=vals)
-                break
-            res = CounterResult(v, "unknown", src, prefix=prefix, cycle=cyc, values=vals,
-                                reason="the incrementing cycle of the over-approximation does not replay")
-        if res.verdict == "unknown" and ctx is not None and len(ctx.graphs[ctx.comp_of[v]].keys) <= 5_000:
-            cone = _counter_cone(ab, comp, v)
-            if cone is not None:
-                if not len(cone.omega_nodes.get(v, [])):
-                    res = CounterResult(v, "bounded", "cone", bound=int(max(
-                        cone.decode(v, int(c)) for c in np.unique(cone.codes[:, j]))))
-                else:
-                    prefix, cyc = _cycle_of(cone, v)
-                    vals = shield_replay_counter(spec, ab, v, prefix, cyc) if cyc else []
-                    if cyc and _grows(vals, len(prefix), len(cyc)):
-                        res = CounterResult(v, "unbounded", "cone", prefix=prefix, cycle=cyc, values=vals)
-        out.append(res)
-    return out
-
-
-def _counter_cone(ab: Abstraction, comp: Any, v: str, max_cap: int = limits.MAX_CAP) -> Graph | None:
+def counter_cone(ab: Abstraction, comp: Any, v: str, max_cap: int = limits.MAX_CAP) -> Graph | None:
     """The upstream-closed cone of v's component (exact projection), its cap doubled while v
     reaches the cap without an incrementing cycle (as :func:`pss_check.explore.explore` does)."""
     ctx = comp.ctx
     caps = dict(ctx.caps)
     while True:
         cg = closed_cone(ab, comp, {ctx.comp_of[v]}, caps)
-        if cg is None or not len(cg.omega_nodes.get(v, [])) or _cycle_of(cg, v)[1] or caps[v] * 2 > max_cap:
+        if cg is None or not len(cg.omega_nodes.get(v, [])) or cycle_of(cg, v)[1] or caps[v] * 2 > max_cap:
             return cg
         caps[v] *= 2
 
 
-@dataclass
-class LiveResult:
-    verdict: str                   # all-return | traps | unknown
-    traps: list[int] = field(default_factory=list)    # exact nodes proved traps (real, reachable)
-    n_ok: int = 0                  # exact nodes that reach the default mode in the explored graph
-    calm_class: int = -1           # all-return: repeating this class reaches the default mode
-    trap_path: list[int] = field(default_factory=list)  # traps found on a cone: classes from reset
-    reason: str = ""
-
-
-def _exact_ok(g: Graph) -> np.ndarray:
+def exact_ok(g: Graph) -> np.ndarray:
     spec = g.spec
     z = spec.modes.index(spec.default_state)
     n = g.n_states
@@ -275,7 +161,7 @@ def _exact_ok(g: Graph) -> np.ndarray:
     return ok
 
 
-def _component_traps(comp: Any) -> list[np.ndarray]:
+def component_traps(comp: Any) -> list[np.ndarray]:
     """Component -> component state -> it cannot reach (in its component graph) a state whose
     row is compatible with a default-mode tick (sound: then no real state projecting onto it
     ever reports the default mode again)."""
@@ -297,33 +183,12 @@ def _component_traps(comp: Any) -> list[np.ndarray]:
     return out
 
 
-def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = limits.LIVENESS_MAX_CLASSES) -> LiveResult:
-    if not g.truncated:
-        ok = _exact_ok(g)
-        bad = np.nonzero(~ok)[0]
-        return LiveResult("traps" if len(bad) else "all-return", bad.tolist(), int(ok.sum()))
-    if comp is None or comp.ctx is None or not len(comp.default_rows):
-        return LiveResult("unknown", n_ok=-1, reason="exact search truncated and no compositional decomposition")
+def trap_path_by_cone(ab: Abstraction, comp: Any) -> tuple[list[int], str] | None:
+    """A trap state reached for real: on the upstream-closed cone of a component with trap states
+    (:func:`component_traps`), the shallowest cone state projecting onto one, replayed from reset;
+    (its classes from reset, which component state it is) or None."""
     ctx = comp.ctx
-    traps = _component_traps(comp)
-    if not any(t.any() for t in traps):
-        c = _calming_class(ab, comp, max_classes)
-        if c >= 0:
-            return LiveResult("all-return", n_ok=-1, calm_class=c)
-    ok = _exact_ok(g)
-    real: list[int] = []
-    for ci, tr in enumerate(traps):
-        if not tr.any():
-            continue
-        cg = ctx.graphs[ci]
-        cols = [g.var_names.index(v) for v in ctx.comps[ci]]
-        bad_keys = {tuple(r) for r in cg.codes[tr][:, cols].tolist()}
-        cand = np.nonzero(~ok)[0]
-        real += [int(n) for n, r in zip(cand.tolist(), g.codes[cand][:, cols].tolist(), strict=True)
-                 if tuple(r) in bad_keys]
-    if real:
-        return LiveResult("traps", sorted(set(real)), int(ok.sum()))
-    for ci, tr in enumerate(traps):
+    for ci, tr in enumerate(component_traps(comp)):
         if not tr.any():
             continue
         cone = closed_cone(ab, comp, {ci})
@@ -342,17 +207,13 @@ def liveness(ab: Abstraction, g: Graph, comp: Any, max_classes: int = limits.LIV
         if res is not None:
             proj = tuple(_encode(cg, v, res.post[v][0].item()) for v in members)
             if proj in bad_keys:
-                return LiveResult("traps", n_ok=int(ok.sum()), trap_path=classes,
-                                  reason=f"component {members} state {dict(zip(members, proj, strict=True))}")
-    return LiveResult("unknown", n_ok=int(ok.sum()),
-                      reason=f"{int(ok.sum())} of the {g.n_states} explored states reach "
-                      f"{g.spec.default_state} in the explored graph; "
-                      + ("a component has trap states, but no explored state projects onto one"
-                         if any(t.any() for t in traps) else
-                         f"no component state is a trap, and no calming input class among the first {max_classes}"))
+                return classes, f"component {members} state {dict(zip(members, proj, strict=True))}"
+    return None
 
 
-def _calming_class(ab: Abstraction, comp: Any, max_classes: int) -> int:
+def calming_class(ab: Abstraction, comp: Any, max_classes: int = limits.LIVENESS_MAX_CLASSES) -> int:
+    """The first input class (of the first ``max_classes`` reporting the default state from reset)
+    that calms every component (see the module doc), or -1."""
     ctx = comp.ctx
     eng = ctx.eng
     spec = ab.spec

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from pss_check import check, cli, compose, diff, exact, explore, limits, reach, robustness, solver
+from pss_check import check, cli, compose, diff, exact, explore, limits, reach, robustness, solver, sources
 
 
 @pytest.mark.parametrize(("func", "param", "value"), [
@@ -29,7 +29,8 @@ from pss_check import check, cli, compose, diff, exact, explore, limits, reach, 
     (compose.response_check, "max_alts", limits.FREE_MAX_ALTS),
     (reach.closed_cone, "max_states", limits.CONE_MAX_STATES),
     (reach.free_cone, "max_states", limits.CONE_MAX_STATES),
-    (reach.liveness, "max_classes", limits.LIVENESS_MAX_CLASSES),
+    (reach.calming_class, "max_classes", limits.LIVENESS_MAX_CLASSES),
+    (sources.CompositionalSource, "max_classes", limits.LIVENESS_MAX_CLASSES),
     (robustness.analyse, "max_states", limits.CLI_MAX_STATES),
     (robustness.analyse, "timeout_ms", limits.TIMEOUT_MS),
     (diff.diff_specs, "max_states", limits.DIFF_MAX_STATES),
