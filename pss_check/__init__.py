@@ -8,6 +8,7 @@ tick), ``explore`` (BFS with counter saturation), ``props`` (proofs/counterexamp
 
 from __future__ import annotations
 
-from .check import ANALYSES, Finding, Result, run_check
+from .check import ANALYSES, Result, run_check
+from .findings import Finding
 
 __all__ = ["ANALYSES", "Finding", "Result", "run_check"]

@@ -50,7 +50,8 @@ from typing import Any
 from pss_spec.interp import Executor, Interpreter
 from pss_spec.model import Apply, Assign, If, Spec, Stmt
 
-from .check import Finding, Result
+from .check import Result
+from .findings import Finding
 from .props import Verdict
 
 __all__ = ["BASELINE_FORMAT", "Comparison", "Entry", "compare", "default_path", "entries", "read", "write"]

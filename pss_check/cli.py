@@ -37,7 +37,8 @@ from pss_spec.model import Spec
 from pss_spec.quoting import xml_attr, xml_text
 
 from . import baseline, limits
-from .check import ANALYSES, Finding, Result, _spec_loc, run_check
+from .check import ANALYSES, Result, run_check
+from .findings import Finding, spec_loc
 from .report import SCHEMA_VERSION, _artifact, _short, render
 from .traces import write_traces
 
@@ -213,12 +214,12 @@ def _add_baseline_findings(result: Result, spec: Spec, args: argparse.Namespace,
     if args.write_baseline:
         baseline.write(result, args.write_baseline)
     elif base is not None:
-        result.findings.extend(baseline.findings(baseline.compare(result, base, str(base_path)), _spec_loc(spec)))
+        result.findings.extend(baseline.findings(baseline.compare(result, base, str(base_path)), spec_loc(spec)))
     else:
         for e in baseline.expected_but_unpinned(result):
             result.findings.append(Finding("warning", "unpinned", f"{e.message}: accepted by expect:, but no "
                                            "baseline pins its counterexample (a shorter one would pass "
-                                           "unnoticed); write one with --write-baseline", _spec_loc(spec),
+                                           "unnoticed); write one with --write-baseline", spec_loc(spec),
                                            data={"key": e.key}))
 
 

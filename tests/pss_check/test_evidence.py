@@ -263,3 +263,26 @@ def test_graph_source_counter_bound_on_dead(dead_spec: Any) -> None:
     d = src.decide(CounterQuery("k"))
     assert (d.outcome, d.decided_by) == ("excluded", GRAPH)
     assert d.proof is not None and d.proof.data == CounterBound(3)
+
+
+def test_registry_matches_the_only_choices() -> None:
+    """Every analysis of the registry is a choice of --only and the other way round, once each; each
+    module of pss_check.analyses (but the base) registers exactly one."""
+    import pkgutil
+
+    from pss_check import analyses
+    names = [a.name for a in analyses.REGISTRY]
+    assert sorted(names) == sorted(analyses.ANALYSES) and len(set(names)) == len(names)
+    modules = {m.name for m in pkgutil.iter_modules(analyses.__path__)} - {"base"}
+    registered = {a.run.__module__.rsplit(".", 1)[1] for a in analyses.REGISTRY}
+    assert registered == modules
+
+
+def test_run_check_with_only_one_analysis_times_them_all(dead_spec: Any) -> None:
+    """--only dead: only its findings (and the driver's), every analysis timed (the JSON keys)."""
+    from pss_check import analyses
+    from pss_check.check import run_check
+    r = run_check(dead_spec, only=("dead",))
+    assert {f.code for f in r.findings} == {"dead-code"}
+    assert {a.name for a in analyses.REGISTRY} <= set(r.timings)
+    assert r.verdicts == []
