@@ -7,7 +7,7 @@ Each engine runs in a child process of its own, so its peak memory (``ru_maxrss`
 
 - ``packed``: ``pss_check.engine.explore_packed`` on the **whole graph** (no budget), and on the
   budget below (same graph as explore's, asserted);
-- ``explore``: today's engine (``pss_check.explore.explore``) **within a state budget**
+- ``explore``: today's engine (``pss_check.engine.explore.explore``) **within a state budget**
   (``--explore-max-states``: the BFS stops after the first level that passes it, so the graph is
   complete to a depth); its whole graph needs about 15 GB and 224 s (docs/check.md);
 - SPIN (if ``spin`` and ``gcc`` are installed): the Promela export with the caps the packed engine
@@ -179,7 +179,7 @@ def child(engine: str, spec_path: Path, max_states: int | None) -> dict[str, Any
                                "sigmas": r.n_sigmas, "groups": r.n_groups,
                                "phases_seconds": {k: round(v, 3) for k, v in r.timings.items()}}
     else:
-        from pss_check.explore import explore
+        from pss_check.engine.explore import explore
         g = explore(m.ab, property_exprs(spec), max_states=max_states or 5_000_000)
         rec = {"states": g.n_states, "transitions": g.n_edges, "depth": int(g.depth.max()),
                "truncated": bool(g.truncated), "caps": dict(g.caps)}

@@ -1,20 +1,20 @@
 """Exact breakpoints of a real parameter that enters the spec linearly (``pss-check robustness``).
 
 A tick depends on the inputs only through the values of its *features* (boolean functions of
-atomic comparisons over inputs and parameters, :mod:`pss_check.abstract`). When a real
+atomic comparisons over inputs and parameters, :mod:`pss_check.engine.abstract`). When a real
 parameter ``p`` occurs only *affinely* in comparisons that read no discrete state (checked on
 the typed AST by :class:`ParamUse`), a symbolic tick with ``p`` kept symbolic (an input-like
 leaf, :class:`ParamTick`) has the same features for every value of ``p``: the transition
 system at ``p = v`` is the one of the features, restricted to the feature valuations that
 some input realises at ``v``. Every verdict is therefore a function of that set ``V(v)``.
 
-``V(v)`` is computed exactly with z3 (:class:`pss_check.solver.ParamZ3Expr`: ``p`` a real
+``V(v)`` is computed exactly with z3 (:class:`pss_check.engine.solver.ParamZ3Expr`: ``p`` a real
 symbol, each comparison that mentions it a literal ``a*p + f(x) op 0``). Per input component,
 the classes (feature valuation, literal valuation) feasible for *some* ``p`` in the declared
 range are enumerated; for one class, the input-free literals are half-lines with exact roots,
 and the input-dependent ones all bound ``p`` from the same side (else: not handled), so the set
 of ``p`` the class admits is an interval whose one inner end is z3 Optimize's infimum or
-supremum (re-checked with plain queries, :func:`pss_check.solver.param_extreme`). The roots
+supremum (re-checked with plain queries, :func:`pss_check.engine.solver.param_extreme`). The roots
 and the ends are the candidate breakpoints: between two consecutive ones ``V`` is constant.
 :func:`breakpoints` returns the range cut into maximal pieces of constant ``V``.
 """
@@ -44,8 +44,8 @@ from pss_spec.expr import (
 )
 from pss_spec.model import Apply, Assign, If, Spec, Stmt
 
-from . import solver
-from .abstract import SymTick, Unsupported, Value, _atoms_of
+from .engine import solver
+from .engine.abstract import SymTick, Unsupported, Value, _atoms_of
 from .show import show
 
 __all__ = ["Breakpoints", "NotExact", "ParamTick", "ParamUse", "Piece", "breakpoints", "exact_value",
@@ -221,7 +221,7 @@ def linear_problems(spec: Spec, name: str) -> list[str]:
 # ---- the symbolic tick with the parameter kept symbolic ----------------------------------------
 @dataclass
 class ParamTick(SymTick):
-    """:class:`pss_check.abstract.SymTick` with the parameter ``param`` an input-like leaf (not
+    """:class:`pss_check.engine.abstract.SymTick` with the parameter ``param`` an input-like leaf (not
     folded into a constant), so that the features are the same for every value of it."""
 
     param: str = ""

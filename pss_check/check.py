@@ -15,11 +15,11 @@ from typing import Any
 from pss_spec.model import Spec
 
 from . import limits
-from .abstract import Abstraction, Unsupported, abstract
 from .analyses import ANALYSES, REGISTRY, Analysis, Context
 from .compose import Compositional
-from .exact import SOURCE, ExactGraph
-from .explore import Graph, explore
+from .engine.abstract import Abstraction, Unsupported, abstract
+from .engine.exact import SOURCE, ExactGraph
+from .engine.explore import Graph, explore
 from .findings import Finding, spec_loc
 from .props import Verdict
 from .sources import sources_for
@@ -49,7 +49,7 @@ def run_check(spec: Spec, only: tuple[str, ...] = ANALYSES, max_states: int = li
               timeout_ms: int = limits.TIMEOUT_MS, exact_max_states: int = limits.EXACT_MAX_STATES) -> Result:
     """Every analysis of ``only`` on ``spec``: the exact search within ``max_states``, the
     compositional over-approximation beyond it, and, for what both leave unknown, the whole
-    exact graph within ``exact_max_states`` (:mod:`pss_check.exact`; 0: never)."""
+    exact graph within ``exact_max_states`` (:mod:`pss_check.engine.exact`; 0: never)."""
     timings: dict[str, float] = {}
     findings: list[Finding] = []
     t = time.perf_counter()

@@ -1,10 +1,10 @@
 """What the exploration records per sigma, besides the state graph: one collector per concern.
 
-The breadth-first search of :mod:`pss_check.explore` evaluates the tick's term DAG once per new
+The breadth-first search of :mod:`pss_check.engine.explore` evaluates the tick's term DAG once per new
 *sigma* (state-predicate valuation) on every input class (:meth:`SigmaEngine.evaluate`) and hands
 each chunk of new sigmas, as a :class:`SigmaChunk`, to every collector; it also tells them which
 sigma each expanded state has (:meth:`Collector.states`). When the search ends, each collector
-writes its result into the :class:`pss_check.explore.Graph` (:meth:`Collector.finish`):
+writes its result into the :class:`pss_check.engine.explore.Graph` (:meth:`Collector.finish`):
 
 =========================  ====================================================================
 collector                  Graph fields
@@ -32,10 +32,10 @@ import numpy as np
 
 from pss_spec.expr import Const
 
-from .sigma import SigmaEngine, apply_values, writer_witness
+from .engine.sigma import SigmaEngine, apply_values, writer_witness
 
 if TYPE_CHECKING:
-    from .explore import Graph
+    from .engine.explore import Graph
 
 __all__ = ["Collector", "Coverage", "LastWriters", "Overlaps", "PropertyHits", "ResponseCombos", "SigmaChunk",
            "default_collectors"]

@@ -9,7 +9,7 @@ exploration), and unrelated variables stay at reset. Every reachable state of th
 projects onto reachable states of every component, so the product of the components'
 state-predicate valuations contains the valuation (sigma) of every reachable product state.
 Deciding an invariant on all those product sigmas x all input classes (the term DAG, as in
-:mod:`pss_check.sigma`) is therefore a sound proof; a product sigma that violates it may be
+:mod:`pss_check.engine.sigma`) is therefore a sound proof; a product sigma that violates it may be
 spurious, so a violation found here is never reported as a refutation (those come, shortest,
 from the exact BFS). Likewise a ``reachable`` query false on every product sigma is unreachable.
 """
@@ -28,10 +28,10 @@ from pss_spec.expr import Expr, Name, walk
 from pss_spec.model import Spec
 
 from . import limits
-from .abstract import Abstraction
-from .explore import Graph, _explore
+from .engine.abstract import Abstraction
+from .engine.explore import Graph, _explore
+from .engine.sigma import SigmaEngine, failsafe_ids
 from .props import Verdict, response_search
-from .sigma import SigmaEngine, failsafe_ids
 
 __all__ = ["CompositionContext", "Compositional", "compositional", "response_check"]
 
@@ -154,7 +154,7 @@ def _decompose(ab: Abstraction, eng: SigmaEngine) -> _Decomposition:
 
 def _free_values(others: list[str], alts: list[tuple[dict[str, Any], ...]],
                  init: dict[str, Any]) -> dict[str, list[Any]]:
-    """The ``free=`` argument of :func:`pss_check.explore._explore`: per variable outside the
+    """The ``free=`` argument of :func:`pss_check.engine.explore._explore`: per variable outside the
     explored part, its value in each alternative (a combination of upstream representatives;
     a variable none of them sets stays at reset)."""
     free: dict[str, list[Any]] = {v: [] for v in others}

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .explore import Graph
+from .engine.explore import Graph
 
 __all__ = ["draw", "mode_transitions"]
 

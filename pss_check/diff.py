@@ -8,7 +8,7 @@ channel) on every tick. The decision is exact, by a breadth-first search over th
 the two specs' discrete states under one **joint input abstraction**
 (:mod:`pss_check.diff_abstract`): the satisfiable valuations of the union of both specs'
 features, so that on each class both specs' guards are constant. Per product state the tick of
-each spec is evaluated on all joint classes at once (one :class:`pss_check.sigma.SigmaEngine`
+each spec is evaluated on all joint classes at once (one :class:`pss_check.engine.sigma.SigmaEngine`
 per spec, keyed by the pair of the two states' sigmas); the classes are grouped by their effect
 on the product state, and each group is stepped once. Per (pair of sigmas, class) the two
 commands are compared channel by channel: constants, flags and state values directly; an output
@@ -16,7 +16,7 @@ that reads the inputs (a channel passed through, an arithmetic expression) with 
 region (:meth:`pss_check.diff_abstract.Joint.differ`), never assumed equal.
 
 Counters: a counter that is only reset to constants or counted up, read only through predicates
-(never as a value), is saturated at :func:`pss_check.explore.saturation_caps`'s bound, doubled
+(never as a value), is saturated at :func:`pss_check.engine.explore.saturation_caps`'s bound, doubled
 until z3 proves every state predicate on it constant beyond the bound (then all larger values are
 bisimilar: the product stays exact); every other counter keeps its exact value. Two specs that
 load to the same model (:func:`same_model`) are equivalent without a search.
@@ -51,12 +51,13 @@ from pss_spec.expr import Compare, Const, Expr, Name, walk
 from pss_spec.interp import check_inputs
 from pss_spec.model import Assign, If, Spec
 
-from . import limits, solver
-from .abstract import Unsupported
+from . import limits
 from .diff_abstract import Joint, Side, inline, joint_abstraction
-from .explore import monotone_counters, saturation_caps
+from .engine import solver
+from .engine.abstract import Unsupported
+from .engine.explore import monotone_counters, saturation_caps
+from .engine.vec import VecEval
 from .show import show
-from .vec import VecEval
 
 __all__ = ["DiffResult", "Difference", "diff_specs", "main", "render_json", "render_text", "replay_pair",
            "same_model", "write_diff_traces"]

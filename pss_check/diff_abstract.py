@@ -1,6 +1,6 @@
 """The joint input abstraction of two specs, for :mod:`pss_check.diff`.
 
-Each spec's tick is executed symbolically (:class:`pss_check.abstract.SymTick`); its
+Each spec's tick is executed symbolically (:class:`pss_check.engine.abstract.SymTick`); its
 *features* (the maximal input-only subterms, boolean combinations of its atomic predicates)
 decide, with the discrete state, everything the tick does. The joint abstraction enumerates
 the satisfiable valuations of the **union** of both feature sets, with one set of input
@@ -11,15 +11,15 @@ parameters inlined, unit conversions as explicit products, so that equal texts a
 expressions) and symbolically executed once more as the "properties" of a synthetic spec
 ``J`` whose inputs are the union of both specs' inputs: its atoms are then shared where the
 two specs test the same thing. The classes are enumerated as
-:func:`pss_check.abstract.abstract` does (per group of features that read common inputs, z3
+:func:`pss_check.engine.abstract.abstract` does (per group of features that read common inputs, z3
 models, then a float representative checked against every feature), with the tighter sin/cos
 encoding in the enumeration itself (:func:`_joint_classes`).
 
-The per-spec engines (:class:`pss_check.sigma.SigmaEngine`) then evaluate each spec's tick
+The per-spec engines (:class:`pss_check.engine.sigma.SigmaEngine`) then evaluate each spec's tick
 on the *joint* classes, and :meth:`Joint.differ` decides whether two output expressions
 that read the inputs (a channel passed through vs a constant, two different arithmetic
 expressions, ...) differ somewhere in a class: first at the class's representative, else with
-z3 (:mod:`pss_check.solver`) on the class's region, with a float re-check of the witness.
+z3 (:mod:`pss_check.engine.solver`) on the class's region, with a float re-check of the witness.
 """
 
 from __future__ import annotations
@@ -34,8 +34,8 @@ import numpy as np
 from pss_spec.expr import BOOL, BinOp, Compare, Const, Convert, Expr, Logic, Name, Not
 from pss_spec.model import Input, Spec
 
-from . import solver
-from .abstract import (
+from .engine import solver
+from .engine.abstract import (
     Abstraction,
     InputClass,
     SymTick,
@@ -48,9 +48,9 @@ from .abstract import (
     eval_terms,
     term_text,
 )
+from .engine.sigma import SigmaEngine
+from .engine.vec import VecEval
 from .show import show
-from .sigma import SigmaEngine
-from .vec import VecEval
 
 __all__ = ["Joint", "Side", "inline", "joint_abstraction"]
 
@@ -277,8 +277,8 @@ def _extend_engine(eng: SigmaEngine, targets: list[int]) -> None:
 
 @dataclass
 class _CachedRepSearch(_RepSearch):
-    """:class:`pss_check.abstract._RepSearch` with the margin-tightened literals cached (the
-    features of a whole spec are large DAGs, and :func:`pss_check.solver.strict_margin` walks
+    """:class:`pss_check.engine.abstract._RepSearch` with the margin-tightened literals cached (the
+    features of a whole spec are large DAGs, and :func:`pss_check.engine.solver.strict_margin` walks
     them as trees), and one more first step: the angle of the enumeration's own (sin, cos)."""
 
     _lits: dict[tuple[int, bool, float | None], Any] = field(default_factory=dict)
@@ -311,9 +311,9 @@ class _CachedRepSearch(_RepSearch):
 
 def _joint_classes(j: Spec, exprs: list[Expr], timeout_ms: int) -> Abstraction:
     """The classes of ``J`` (the satisfiable valuations of the features of ``exprs``), as
-    :func:`pss_check.abstract.abstract` enumerates them — per group of features that read
-    common inputs, one representative each (:class:`pss_check.abstract._RepSearch`) — but
-    with the tighter sin/cos encoding (:func:`pss_check.solver.trig_ties`, sound) already in
+    :func:`pss_check.engine.abstract.abstract` enumerates them — per group of features that read
+    common inputs, one representative each (:class:`pss_check.engine.abstract._RepSearch`) — but
+    with the tighter sin/cos encoding (:func:`pss_check.engine.solver.trig_ties`, sound) already in
     the enumeration: the two specs' features couple the inputs non-linearly (a 3-D speed and a
     body-frame velocity), and the loose encoding finds many empty valuations that are costly
     to refute one by one."""
@@ -365,7 +365,7 @@ def _joint_classes(j: Spec, exprs: list[Expr], timeout_ms: int) -> Abstraction:
 
 def joint_abstraction(old: Spec, new: Spec, timeout_ms: int = solver.timeout_ms_default) -> Joint:
     """Execute both ticks symbolically, enumerate the joint classes, build both engines.
-    Raises :class:`pss_check.abstract.Unsupported` for what the exact abstraction cannot do."""
+    Raises :class:`pss_check.engine.abstract.Unsupported` for what the exact abstraction cannot do."""
     syms: list[tuple[SymTick, list[int]]] = []
     exprs: list[Expr] = []
     for spec in (old, new):

@@ -54,7 +54,7 @@ class ModeQuery:
 
 @dataclass(frozen=True)
 class StmtQuery:
-    """Does statement ``sid`` (its number in :func:`pss_check.vec.number_statements`) ever run?"""
+    """Does statement ``sid`` (its number in :func:`pss_check.engine.vec.number_statements`) ever run?"""
 
     sid: int
     rule: str  # its label (``R14/branch0``)

@@ -28,7 +28,7 @@ from pss_spec.clitools import (
     write_output,
 )
 
-from .abstract import Unsupported
+from .engine.abstract import Unsupported
 from .export_diagram import export_dot, export_mermaid, export_svg, svg_is_current
 from .export_promela import ExportError, build_model, export_promela
 from .export_tchecker import export_tchecker

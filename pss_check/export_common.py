@@ -29,7 +29,7 @@ from pss_spec.model import Property, Spec, Variable
 from .show import show
 
 if TYPE_CHECKING:
-    from .abstract import InputClass
+    from .engine.abstract import InputClass
     from .export_promela import CaseVisitor, StmtWriter, TickModel
 
 __all__ = [

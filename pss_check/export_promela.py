@@ -1,9 +1,9 @@
 """Export a spec's tick to Promela (SPIN) with pss-check's input abstraction.
 
-The exported model is the finite graph that :func:`pss_check.explore.explore` builds:
+The exported model is the finite graph that :func:`pss_check.engine.explore.explore` builds:
 
 * **Inputs.** Each tick chooses one of the abstraction's input classes
-  (:func:`pss_check.abstract.abstract`). Inputs reach the rules only through *atomic
+  (:func:`pss_check.engine.abstract.abstract`). Inputs reach the rules only through *atomic
   predicates* (comparisons over inputs and parameters, boolean inputs); the exporter gives
   each atomic predicate a boolean whose value per class is its value on the class's
   representative input (evaluated with the reference float semantics, exactly the input that
@@ -12,7 +12,7 @@ The exported model is the finite graph that :func:`pss_check.explore.explore` bu
   into its finite value set; a real command channel of the working command is an index into
   the finite table of values the rules can write to it (index 0 is the nominal input).
   Comparisons over them are expanded over those finite cases at export time.
-* **Counters** saturate with the caps of :func:`pss_check.explore.saturation_caps`: the
+* **Counters** saturate with the caps of :func:`pss_check.engine.explore.saturation_caps`: the
   value ``cap`` means "cap or more". A tick from ``cap`` is computed with ``cap``; a counter
   that can count down from ``cap`` is also stepped from ``cap + 1`` (a shadow run) and, when
   the two disagree, every value up to ``cap`` is a successor — exactly pss-check's rule.
@@ -70,8 +70,9 @@ from pss_spec.interp import safe_div
 from pss_spec.model import Apply, Assign, If, Spec, Stmt, StmtVisitor
 from pss_spec.quoting import c_comment
 
-from .abstract import Abstraction, abstract
-from .explore import saturation_caps
+from .engine.abstract import Abstraction, abstract
+from .engine.explore import saturation_caps
+from .engine.vec import VecEval
 from .export_common import (
     ExportError,
     PropertyTerm,
@@ -94,7 +95,6 @@ from .export_common import (
     writer_factory,
 )
 from .show import show
-from .vec import VecEval
 
 __all__ = [
     "ExportError",

@@ -7,8 +7,8 @@ from typing import Any
 
 from pss_spec.model import Loc, Spec
 
-from .abstract import Abstraction
-from .explore import Graph
+from .engine.abstract import Abstraction
+from .engine.explore import Graph
 from .props import Tick, replay
 
 __all__ = ["Finding", "class_trace", "fmt_inputs", "fmt_state", "graph_trace", "num", "spec_loc", "trace_table"]

@@ -16,7 +16,7 @@ constant                       value       where it is the default
                                            golden outputs are written with
 ``RUN_CHECK_MAX_STATES``       2 000 000   :func:`pss_check.check.run_check` called from Python without a
                                            budget (tests, notebooks)
-``EXPLORE_MAX_STATES``         5 000 000   :func:`pss_check.explore.explore` called without a budget
+``EXPLORE_MAX_STATES``         5 000 000   :func:`pss_check.engine.explore.explore` called without a budget
                                            (benchmarks, tests)
 ``COMPONENT_MAX_STATES``       2 000 000   one component graph of the compositional over-approximation
                                            (:func:`pss_check.compose.compositional`; run_check passes none)
@@ -26,14 +26,14 @@ constant                       value       where it is the default
                                            own ``max_states`` there)
 ``DIFF_MAX_STATES``            3 000 000   ``pss-check diff --max-states`` and
                                            :func:`pss_check.diff.diff_specs` (product states, ~1.4 GB)
-``EXACT_MAX_STATES``           50 000 000  the exact fallback (:class:`pss_check.exact.ExactGraph`): the
+``EXACT_MAX_STATES``           50 000 000  the exact fallback (:class:`pss_check.engine.exact.ExactGraph`): the
                                            whole graph (and a response's graph x monitor product) the
                                            packed engine explores when the fast path left a verdict
                                            unknown; every entry point (``--max-states`` bounds the fast
                                            path only)
 =============================  ==========  =============================================================
 
-The exact fallback's memory guard (:func:`pss_check.exact.state_budget`): the state budget is
+The exact fallback's memory guard (:func:`pss_check.engine.exact.state_budget`): the state budget is
 also at most ``min(EXACT_MAX_BYTES, EXACT_MEMORY_FRACTION x available memory) /
 EXACT_BYTES_PER_STATE`` (available: MemAvailable and the address-space limit's headroom):
 
@@ -61,7 +61,7 @@ The other limits:
 ``UNCAPPED_COUNTER_MAX``       65 535      a counter's domain top when no cap is given (explore)
 ``REPLAY_TICKS``               200         ticks an unbounded counter is replayed through the Shield
 ``TIMEOUT_MS``                 10 000      z3 timeout per query (ms): ``--timeout-ms`` of every command,
-                                           :data:`pss_check.solver.timeout_ms_default`
+                                           :data:`pss_check.engine.solver.timeout_ms_default`
 ``ENUMERATE_MAX_CLASSES``      100 000     input classes enumerated at most (solver.enumerate_classes)
 ``MAX_ANGLE_COMBOS``           64          angle combinations tried for a class with sin/cos (abstract)
 ``MAX_FAILSAFE_ATOMS``         12          input atoms a property may read on a fail-safe tick (each free:

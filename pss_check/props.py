@@ -10,13 +10,13 @@
 **Fail-safe ticks** (an input NaN, infinite or outside its range: the fail-safe command, the
 state held) are part of every input sequence, unless the property has ``assume: valid_inputs``.
 The fail-safe class is class ``len(ab.classes)``: a self-loop from every state, whose property
-values are those of :func:`pss_check.abstract.failsafe_truths` (its input atoms free). On such
+values are those of :func:`pss_check.engine.abstract.failsafe_truths` (its input atoms free). On such
 a tick an invariant must hold for every value of them, a reachable property / response trigger
 holds if it can, a response's ``expr`` only if it must (:func:`eval_on_tick`, :func:`may_hold_on_tick`).
 
 Every counterexample is replayed through the reference interpreter (or the generated Shield
 when it exists) and re-evaluated; one that does not reproduce (possible only through a
-saturated counter, see :mod:`pss_check.explore`) becomes ``unknown``.
+saturated counter, see :mod:`pss_check.engine.explore`) becomes ``unknown``.
 A truncated exploration (``--max-states``) can still refute; its proofs become ``unknown``.
 """
 
@@ -31,9 +31,9 @@ from pss_spec.interp import Interpreter
 from pss_spec.model import Property, Spec
 
 from . import limits
-from .abstract import Abstraction, class_inputs, failsafe_truths
-from .explore import Graph, monotone_counters
-from .vec import VecEval
+from .engine.abstract import Abstraction, class_inputs, failsafe_truths
+from .engine.explore import Graph, monotone_counters
+from .engine.vec import VecEval
 
 __all__ = ["Tick", "Verdict", "check_property", "eval_on_tick", "may_hold_on_tick", "replay", "response_search",
            "response_violated"]

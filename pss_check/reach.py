@@ -3,7 +3,7 @@
 They stay sound when the exact BFS is truncated; :mod:`pss_check.sources` wraps them as sources
 of evidence and :func:`pss_check.evidence.decide` combines them:
 
-* the exact BFS (:class:`pss_check.explore.Graph`) **witnesses**: every statement that ran, mode
+* the exact BFS (:class:`pss_check.engine.explore.Graph`) **witnesses**: every statement that ran, mode
   reported, counter value reached or state that returned to the default mode in the explored
   part is real (with its shortest trace from reset);
 * the compositional decomposition (:class:`pss_check.compose.Compositional`) **over-approximates**:
@@ -37,9 +37,9 @@ import networkx as nx
 import numpy as np
 
 from . import limits
-from .abstract import Abstraction
 from .compose import CompositionContext
-from .explore import Graph
+from .engine.abstract import Abstraction
+from .engine.explore import Graph
 
 __all__ = ["REPLAY_TICKS", "calming_class", "closed_cone", "component_traps", "counter_cone", "cycle_of",
            "exact_ok", "free_cone", "grows", "mode_by_cone", "run_classes", "shield_replay_counter", "stmt_by_cone",
@@ -126,7 +126,7 @@ def cycle_of(cg: Graph, v: str) -> tuple[list[int], list[int]]:
 
 def counter_cone(ab: Abstraction, comp: Any, v: str, max_cap: int = limits.MAX_CAP) -> Graph | None:
     """The upstream-closed cone of v's component (exact projection), its cap doubled while v
-    reaches the cap without an incrementing cycle (as :func:`pss_check.explore.explore` does)."""
+    reaches the cap without an incrementing cycle (as :func:`pss_check.engine.explore.explore` does)."""
     ctx = comp.ctx
     caps = dict(ctx.caps)
     while True:
@@ -404,7 +404,7 @@ def closed_cone(ab: Abstraction, comp: Any, comp_ids: set[int], caps: dict[str, 
     components depends on the inputs only, so this graph is the exact projection of the real
     system onto the cone's variables (up to the counters' saturation, which over-approximates).
     None when the cone is the whole state or too large."""
-    from .explore import _explore
+    from .engine.explore import _explore
     ctx = comp.ctx
     closed = set(comp_ids)
     for c in comp_ids:
@@ -430,7 +430,7 @@ def free_cone(ab: Abstraction, comp: Any, comp_ids: set[int], max_alts: int = li
     closure are free: every tick any representative of their own exploration (one per
     predicate valuation). An over-approximation of the cone's projection (sound for "never");
     its paths prove something only once replayed from reset."""
-    from .explore import _explore
+    from .engine.explore import _explore
     ctx = comp.ctx
     closed = set(comp_ids)
     for c in comp_ids:
@@ -486,7 +486,7 @@ def stmt_by_cone(ab: Abstraction, comp: Any, sid: int) -> tuple[str, list[int]]:
 
 def run_classes(ab: Abstraction, classes: list[int]) -> Any:
     """Replay classes from reset (numpy reference tick); the last tick's StepResult."""
-    from .vec import number_statements, step
+    from .engine.vec import number_statements, step
     spec = ab.spec
     stmts = number_statements(spec)
     st = {v.name: np.array([v.init]) for v in spec.variables}

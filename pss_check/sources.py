@@ -1,6 +1,6 @@
 """The sources of evidence (:class:`pss_check.evidence.EvidenceSource`) the analyses decide with.
 
-* :class:`GraphSource` — the budgeted breadth-first search (:mod:`pss_check.explore`): what it
+* :class:`GraphSource` — the budgeted breadth-first search (:mod:`pss_check.engine.explore`): what it
   reached is real (shortest); where it is complete (not truncated), what it did not reach never
   happens.
 * :class:`CompositionalSource` — the product of the components' state-predicate valuations
@@ -11,7 +11,7 @@
 * :class:`ConeSource` — upstream-closed cones explored jointly (:mod:`pss_check.reach`) and the
   response cones of :func:`pss_check.compose.response_check`: witnesses replayed from reset,
   proofs from the exact projection.
-* :class:`ExactSource` — the whole graph explored by the packed engine (:mod:`pss_check.exact`),
+* :class:`ExactSource` — the whole graph explored by the packed engine (:mod:`pss_check.engine.exact`),
   lazily, within its budget; what it decides is recorded (``ExactGraph.decided``) for the
   report's ``note[exact]``.
 
@@ -27,8 +27,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import limits
-from .abstract import Abstraction
 from .compose import Compositional, response_check
+from .engine.abstract import Abstraction
+from .engine.exact import SOURCE, ExactGraph, decide_counter, decide_mode, decide_property, decide_stmt
+from .engine.explore import Graph
 from .evidence import (
     CounterQuery,
     Decision,
@@ -43,8 +45,6 @@ from .evidence import (
     Witness,
     decide,
 )
-from .exact import SOURCE, ExactGraph, decide_counter, decide_mode, decide_property, decide_stmt
-from .explore import Graph
 from .props import Verdict, check_property
 from .reach import (
     calming_class,
@@ -332,7 +332,7 @@ class ConeSource(_Cached):
 
 
 class ExactSource(_Cached):
-    """The whole exact graph (:class:`pss_check.exact.ExactGraph`, explored on the first query);
+    """The whole exact graph (:class:`pss_check.engine.exact.ExactGraph`, explored on the first query);
     what it decides is appended to ``exact.decided`` (the query's label)."""
 
     name = EXACT

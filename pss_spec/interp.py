@@ -19,7 +19,7 @@ One tick (``step``):
 
 After ``step``, :meth:`Interpreter.eval` also evaluates *property* expressions on the tick just
 run — the one definition of the property-only names that the checker's vectorised evaluation
-(:class:`pss_check.vec.VecEval`) and the tests' replays follow: a variable (``var``) is the
+(:class:`pss_check.engine.vec.VecEval`) and the tests' replays follow: a variable (``var``) is the
 state after the tick, ``pre(v)`` the state before it, a command channel (``out``) the tick's
 output, ``mode`` the tick's mode and ``z1``.. (``mode_const``) a mode name; ``input(c)``
 (``raw``), inputs and derived signals are the tick's (coerced) values. On a fail-safe tick the

@@ -33,6 +33,6 @@ def test_core_imports_without_torch_or_the_simulator():
 
 def test_only_one_module_of_pss_check_imports_z3():
     root = Path(importlib.import_module("pss_check").__file__).parent
-    importers = sorted(p.name for p in root.glob("*.py")
+    importers = sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
                        if any(line.strip().startswith(("import z3", "from z3")) for line in p.read_text().splitlines()))
-    assert importers == ["solver.py"]
+    assert importers == ["engine/solver.py"]

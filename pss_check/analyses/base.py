@@ -8,8 +8,8 @@ from typing import Any
 
 from pss_spec.model import Spec
 
-from ..abstract import Abstraction
-from ..explore import Graph
+from ..engine.abstract import Abstraction
+from ..engine.explore import Graph
 from ..findings import Finding
 from ..props import Verdict
 from ..sources import Sources

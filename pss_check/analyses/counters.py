@@ -5,8 +5,8 @@ from __future__ import annotations
 from typing import Any
 
 from .. import limits
+from ..engine.exact import SOURCE
 from ..evidence import CounterQuery
-from ..exact import SOURCE
 from ..findings import Finding, class_trace, fmt_inputs, spec_loc, trace_table
 from ..sources import EXACT, CounterBound, CounterPattern
 from .base import Analysis, Context

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pss_spec.model import Apply, Assign
 
+from ..engine.exact import SOURCE
 from ..evidence import StmtQuery
-from ..exact import SOURCE
 from ..findings import Finding, class_trace, trace_table
 from ..sources import COMPOSITIONAL, CONE, EXACT, GRAPH
 from .base import Analysis, Context
@@ -50,7 +50,7 @@ def run(ctx: Context) -> bool:
 
 def _dead_override(ctx: Context, sid: int, s: Apply, label: str) -> None:
     """An override that runs but whose every channel is always overwritten later in the tick."""
-    from ..explore import tick_step
+    from ..engine.explore import tick_step
     g = ctx.g
     o = g.spec.output_by_name[s.output]
     wins = [c for c in (a.target for a in o.assigns) if (c, sid) in g.last_writer]

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from ..engine.exact import SOURCE
 from ..evidence import ModeQuery
-from ..exact import SOURCE
 from ..findings import Finding, spec_loc
 from ..sources import CONE, EXACT, GRAPH
 from .base import Analysis, Context

@@ -14,9 +14,9 @@ import numpy as np
 from pss_spec.expr import Expr
 from pss_spec.model import Spec
 
-from ..vec import VecEval
 from .layout import Layout
 from .leaves import LeafPlan
+from .vec import VecEval
 
 __all__ = ["INVALID", "GeneralTables", "general_tables"]
 

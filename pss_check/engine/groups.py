@@ -1,6 +1,6 @@
 """Per sigma, the input classes grouped by their effect on the state, each group as bit masks on the packed state.
 
-The grouping is :mod:`pss_check.explore`'s: the term DAG evaluated on all classes at once, the
+The grouping is :mod:`pss_check.engine.explore`'s: the term DAG evaluated on all classes at once, the
 classes keyed by (selected leaf of every variable, mode), one group per distinct key in key
 order, represented by its first class. A group acts on a packed state ``x`` as
 ``((x & and_mask) | or_mask) + (inc & not_at_cap(x)) - dec + Σ general(x)``: constant and
@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sigma import SigmaEngine
 from .layout import Layout
 from .leaves import LeafPlan
+from .sigma import SigmaEngine
 
 __all__ = ["GroupTable"]
 

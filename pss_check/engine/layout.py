@@ -1,7 +1,7 @@
 """The discrete state as one uint64: a bit field per variable (flags, counters up to their caps, value indices).
 
 Field ``j`` holds the *code* of variable ``j``: a flag 0/1, a counter 0..cap (the value ``cap``
-stands for "cap or more", ω, exactly as in :mod:`pss_check.explore`), a value variable the index
+stands for "cap or more", ω, exactly as in :mod:`pss_check.engine.explore`), a value variable the index
 of its value in the variable's finite domain (``SymTick.value_domain``: init first). A counter
 without a saturation cap gets :data:`UNCAPPED_CODES` codes, the bound today's engine uses.
 """
@@ -16,7 +16,7 @@ import numpy as np
 from pss_spec.expr import BOOL
 from pss_spec.model import Spec
 
-from ..abstract import Abstraction
+from .abstract import Abstraction
 
 __all__ = ["KEY_BITS", "UNCAPPED_CODES", "Layout", "layout_for"]
 
@@ -85,7 +85,7 @@ class Layout:
 
     def values(self, keys: np.ndarray) -> dict[str, np.ndarray]:
         """Decoded values per variable: flags bool, counters int64 (ω = cap), values float —
-        the environment :class:`pss_check.vec.VecEval` evaluates state expressions in."""
+        the environment :class:`pss_check.engine.vec.VecEval` evaluates state expressions in."""
         out: dict[str, np.ndarray] = {}
         for j, v in enumerate(self.names):
             c = self.field(keys, j)

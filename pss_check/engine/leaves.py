@@ -1,14 +1,14 @@
 """How each guarded value (leaf) of the symbolic tick acts on a packed field: constant, hold, +1, -1, table or general.
 
-:class:`pss_check.sigma.SigmaEngine` gives, per variable, the leaves the tick may select
+:class:`pss_check.engine.sigma.SigmaEngine` gives, per variable, the leaves the tick may select
 (``("k", const)``, ``("b", term)``: a boolean decided by the class, ``("s", expr)``: a state
 expression). A state expression that reads only its own variable is tabulated over the
 field's codes (and, for a capped counter, one code past ω) and classified: *hold* (the
 identity), *inc* (+1 saturating at the cap), *dec* (-1; 0 has no successor code) or *table*
 (any other map);
-one that reads other variables is *multi*, evaluated per state by :class:`pss_check.vec.VecEval`.
+one that reads other variables is *multi*, evaluated per state by :class:`pss_check.engine.vec.VecEval`.
 
-At ω (a capped counter at its cap), :mod:`pss_check.explore` adds, for a leaf that counts down
+At ω (a capped counter at its cap), :mod:`pss_check.engine.explore` adds, for a leaf that counts down
 (raw value ``p1 < cap`` and ``p2 = p1 + 1`` one above ω), the successors with the counter at
 ``p1 + 1 .. cap`` ("a count-down from ω yields every value up to cap"), and records the edges
 whose raw value exceeds the cap (``inc_at_omega``, for the adaptive caps); the plan carries both.
@@ -24,8 +24,8 @@ import numpy as np
 from pss_spec.expr import Expr, Name, walk
 from pss_spec.model import Spec
 
-from ..vec import VecEval
 from .layout import Layout
+from .vec import VecEval
 
 __all__ = ["LeafPlan", "PlanLeaf", "plan_leaves", "state_support"]
 

@@ -20,13 +20,13 @@ import numpy as np
 
 from pss_spec.expr import Expr
 
-from ..abstract import Abstraction
-from ..sigma import SigmaEngine
+from .abstract import Abstraction
 from .groups import GroupTable
 from .keyset import KeySet
 from .layout import Layout, layout_for
 from .leaves import LeafPlan, plan_leaves
 from .packed import TRANSITIONS_PER_BATCH, _initial
+from .sigma import SigmaEngine
 from .sigma_index import SigmaIndex
 from .step import Stepper
 

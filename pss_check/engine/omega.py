@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sigma import SigmaEngine
-from ..vec import VecEval
 from .packed import PackedResult
+from .sigma import SigmaEngine
+from .vec import VecEval
 
 __all__ = ["omega_unsound"]
 

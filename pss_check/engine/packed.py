@@ -1,6 +1,6 @@
 """Exact breadth-first search over packed states, with parents for shortest traces and counted (not stored) transitions.
 
-The graph is :func:`pss_check.explore.explore`'s: the same input classes, the same groups of
+The graph is :func:`pss_check.engine.explore.explore`'s: the same input classes, the same groups of
 classes per sigma, the same counter saturation (ω, count-down successors at ω) and the same
 adaptive caps (a non-monotone counter that reaches ω without a cycle of increments there is
 re-explored with a doubled cap). A transition is a (state, class group) pair plus the ω
@@ -29,14 +29,14 @@ import numpy as np
 from pss_spec.expr import Expr
 from pss_spec.model import Spec
 
-from ..abstract import Abstraction, abstract
-from ..explore import monotone_counters, saturation_caps
-from ..sigma import SigmaEngine
+from .abstract import Abstraction, abstract
 from .cycles import find_cycle
+from .explore import monotone_counters, saturation_caps
 from .groups import GroupTable
 from .keyset import KeySet
 from .layout import Layout, layout_for
 from .leaves import plan_leaves
+from .sigma import SigmaEngine
 from .sigma_index import SigmaIndex
 from .step import Stepper
 

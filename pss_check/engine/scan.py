@@ -1,6 +1,6 @@
 """First hits on a packed graph: per query, the shallowest states where some input class makes a tick term true.
 
-A query is a tick term of :class:`pss_check.sigma.SigmaEngine` given as a function of the
+A query is a tick term of :class:`pss_check.engine.sigma.SigmaEngine` given as a function of the
 evaluated term DAG (``memo``: term -> sigma x class booleans): an invariant's negation, a
 reachable property's expression, "the tick reports mode m", a statement's path condition. The
 states of a :class:`pss_check.engine.packed.PackedResult` are scanned once, in BFS order, chunk
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sigma import SigmaEngine
 from .packed import PackedResult
+from .sigma import SigmaEngine
 from .sigma_index import SigmaIndex
 
 __all__ = ["FailsafeQuery", "Query", "ScanResult", "scan"]

@@ -1,6 +1,6 @@
 """The sigma (valuation of the tick's state predicates) of packed states, by table look-up.
 
-The state predicates of :class:`pss_check.sigma.SigmaEngine` are split into components of
+The state predicates of :class:`pss_check.engine.sigma.SigmaEngine` are split into components of
 variables that occur together in a predicate. Each component is tabulated once over the product
 of its fields' codes; its distinct predicate valuations get *local ids*. A state's sigma is then
 the mixed-radix combination of its components' local ids, and a dense table maps it to the
@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..sigma import SigmaEngine
-from ..vec import VecEval
 from .layout import Layout
 from .leaves import state_support
+from .sigma import SigmaEngine
+from .vec import VecEval
 
 __all__ = ["SigmaIndex"]
 

@@ -1,4 +1,4 @@
-"""pss_check.abstract: float representatives of the input classes, sin/cos handling.
+"""pss_check.engine.abstract: float representatives of the input classes, sin/cos handling.
 
 Every class the abstraction reports must have a representative whose feature values,
 recomputed independently with the reference interpreter's expression evaluation, equal the
@@ -12,9 +12,9 @@ from typing import Any
 
 import pytest
 
-from pss_check import solver
-from pss_check.abstract import Abstraction, abstract, term_text
 from pss_check.cli import main
+from pss_check.engine import solver
+from pss_check.engine.abstract import Abstraction, abstract, term_text
 from pss_spec import DEFAULT_SPEC, PAPER_SPEC, Interpreter, load
 from pss_spec.model import Spec
 

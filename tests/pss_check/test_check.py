@@ -12,14 +12,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pss_check import exact, run_check
-from pss_check.abstract import SymTick
+from pss_check import run_check
 from pss_check.cli import main
+from pss_check.engine import exact
+from pss_check.engine.abstract import SymTick
+from pss_check.engine.solver import Z3Expr
+from pss_check.engine.vec import VecEval
 from pss_check.report import JSON_SCHEMA, as_json, sarif
 from pss_check.show import Show
-from pss_check.solver import Z3Expr
 from pss_check.traces import replay_file, write_traces
-from pss_check.vec import VecEval
 from pss_spec import DEFAULT_SPEC, load
 from pss_spec.expr import BOOL, NODE_TYPES, REAL, BinOp, Call, Compare, Cond, Const, Logic, Name, Neg, Not
 
@@ -245,8 +246,8 @@ def test_default_spec_full_check_decides_every_property():
 
 def test_sigma_successors_agree_with_numpy_tick():
     """The per-sigma symbolic successor equals the reference numpy tick on every explored edge."""
-    from pss_check.abstract import abstract
-    from pss_check.explore import explore, tick_step
+    from pss_check.engine.abstract import abstract
+    from pss_check.engine.explore import explore, tick_step
     spec = load(DEFAULT_SPEC)
     ab = abstract(spec, [p.expr for p in spec.properties])
     g = explore(ab, [(p.id, p.expr) for p in spec.properties], max_states=3_000)

@@ -9,10 +9,10 @@ from __future__ import annotations
 import random
 
 import pss_spec
-from pss_check.abstract import abstract
 from pss_check.check import run_check
 from pss_check.diagram import RESET, draw, mode_transitions
-from pss_check.explore import explore
+from pss_check.engine.abstract import abstract
+from pss_check.engine.explore import explore
 from tests.strategies.specs import interesting_values
 
 PAPER = pss_spec.load(pss_spec.PAPER_SPEC)

@@ -13,8 +13,10 @@ from typing import Any
 import pytest
 
 from pss_check import limits
-from pss_check.abstract import abstract
 from pss_check.compose import compositional
+from pss_check.engine.abstract import abstract
+from pss_check.engine.exact import ExactGraph
+from pss_check.engine.explore import explore
 from pss_check.evidence import (
     CounterQuery,
     Decision,
@@ -29,8 +31,6 @@ from pss_check.evidence import (
     Witness,
     decide,
 )
-from pss_check.exact import ExactGraph
-from pss_check.explore import explore
 from pss_check.sources import (
     COMPOSITIONAL,
     CONE,

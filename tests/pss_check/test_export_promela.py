@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from pss_check.explore import explore
+from pss_check.engine.explore import explore
 from pss_check.export_promela import (
     CaseVisitor,
     ExportError,

@@ -24,7 +24,7 @@ import yaml
 
 import pss_check.export_tchecker as tck
 from pss_check.check import run_check
-from pss_check.explore import explore
+from pss_check.engine.explore import explore
 from pss_check.export_promela import ExportError, build_model, property_exprs
 from pss_check.export_tchecker import TCheckerExpr, export_tchecker
 from pss_spec import load

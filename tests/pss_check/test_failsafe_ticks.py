@@ -17,8 +17,8 @@ import pytest
 
 import pss_codegen
 import pss_spec
-from pss_check.abstract import abstract, failsafe_inputs, failsafe_truths
 from pss_check.check import run_check
+from pss_check.engine.abstract import abstract, failsafe_inputs, failsafe_truths
 from pss_check.props import Tick, eval_on_tick, may_hold_on_tick, response_violated
 from pss_spec import SpecError
 

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from pss_check import check, cli, compose, diff, exact, explore, limits, reach, robustness, solver, sources
+from pss_check import check, cli, compose, diff, limits, reach, robustness, sources
+from pss_check.engine import exact, explore, solver
 
 
 @pytest.mark.parametrize(("func", "param", "value"), [
@@ -55,6 +56,6 @@ def test_no_literal_budget_outside_limits() -> None:
     root = Path(limits.__file__).parent
     pat = re.compile(r"\b(max_states|max_product|max_alts|max_cap|chunk_rows|max_classes|timeout_ms|max_depth)"
                      r"\s*(:\s*int\s*)?=\s*[0-9]")
-    bad = [f"{p.name}:{i}" for p in sorted(root.glob("*.py")) if p.name != "limits.py"
+    bad = [f"{p.relative_to(root)}:{i}" for p in sorted(root.rglob("*.py")) if p.name != "limits.py"
            for i, line in enumerate(p.read_text().splitlines(), 1) if pat.search(line)]
     assert bad == []

@@ -1,9 +1,9 @@
 """State expressions of the symbolic tick are typed ``pss_spec.expr`` trees (not text).
 
 The values that depend on the discrete state and the keys of the state predicates are built by
-:class:`pss_check.abstract.SymTick` from the spec's own node types, with every position 0, so
+:class:`pss_check.engine.abstract.SymTick` from the spec's own node types, with every position 0, so
 the same expression written in two rules is one hash-consed key; they are evaluated by the
-numpy backend (:func:`pss_check.sigma.state_eval`) and their variables found with ``walk``.
+numpy backend (:func:`pss_check.engine.sigma.state_eval`) and their variables found with ``walk``.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 
 import pss_check
-from pss_check.abstract import abstract, state_const, term_text
 from pss_check.compose import _names
+from pss_check.engine.abstract import abstract, state_const, term_text
+from pss_check.engine.sigma import SigmaEngine, state_eval
 from pss_check.show import show
-from pss_check.sigma import SigmaEngine, state_eval
 from pss_spec import DEFAULT_SPEC, load
 from pss_spec.expr import INT, Const, Expr, Name, walk
 from pss_spec.model import Spec
@@ -92,7 +92,7 @@ def test_state_eval_on_arrays_and_variable_names() -> None:
 
 def test_no_python_parser_in_pss_check() -> None:
     pkg = Path(pss_check.__file__).parent
-    for f in sorted(pkg.glob("*.py")):
+    for f in sorted(pkg.rglob("*.py")):
         text = f.read_text()
         assert not re.search(r"^\s*(import ast\b|from ast import)", text, re.M), f.name
         assert "ast.parse" not in text, f.name

@@ -1,4 +1,4 @@
-"""The checker's numpy evaluation of property expressions (pss_check.vec.VecEval, through
+"""The checker's numpy evaluation of property expressions (pss_check.engine.vec.VecEval, through
 pss_check.props.eval_on_tick) agrees with the reference interpreter, which defines the
 property-only names (pss_spec.interp): on random walks over the input classes of the
 abstraction (a few ticks on each class), every property expression and trigger, every tick."""
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from pss_check.abstract import abstract
+from pss_check.engine.abstract import abstract
 from pss_check.props import Tick, eval_on_tick
 from pss_spec import DEFAULT_SPEC, PAPER_SPEC, Interpreter, load
 

@@ -30,6 +30,6 @@ def test_every_expression_visitor_handles_every_node_type(visitor: type) -> None
 
 def test_the_known_expression_visitors_are_found() -> None:
     names = {f"{c.__module__}.{c.__qualname__}" for c in _expr_visitors()}
-    assert {"pss_spec.interp._Eval", "pss_spec.printer._Printer", "pss_spec.resolve._Resolver", "pss_check.vec.VecEval",
-            "pss_check.abstract.SymTick", "pss_check.solver.Z3Expr", "pss_codegen.pyexpr.PyExpr",
-            "pss_codegen.npexpr.NpExpr"} <= names
+    assert {"pss_spec.interp._Eval", "pss_spec.printer._Printer", "pss_spec.resolve._Resolver",
+            "pss_check.engine.vec.VecEval", "pss_check.engine.abstract.SymTick", "pss_check.engine.solver.Z3Expr",
+            "pss_codegen.pyexpr.PyExpr", "pss_codegen.npexpr.NpExpr"} <= names

@@ -16,8 +16,8 @@ from tests.subclasses import project_subclasses
 #: subclass found in the packages is checked too
 BACKENDS = [
     ("pss_spec.interp", "Executor"),
-    ("pss_check.vec", "_VecExec"),
-    ("pss_check.abstract", "SymTick"),
+    ("pss_check.engine.vec", "_VecExec"),
+    ("pss_check.engine.abstract", "SymTick"),
     ("pss_codegen.scalar", "_Scalar"),
     ("pss_codegen.batch", "_Batch"),
     ("pss_check.export_promela", "StmtWriter"),

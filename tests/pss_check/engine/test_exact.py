@@ -1,4 +1,4 @@
-"""The exact fallback (``pss_check.exact`` on ``pss_check.engine``): on the whole graph it gives explore's
+"""The exact fallback (``pss_check.engine.exact`` on ``pss_check.engine``): on the whole graph it gives explore's
 verdicts and shortest lengths, its counterexamples replay through the reference interpreter, it
 withholds proofs where the saturation is unsound, and run_check uses it only for what the
 budgeted fast path left unknown (issue 11 §2)."""
@@ -11,13 +11,14 @@ from typing import Any
 
 import pytest
 
-from pss_check import cli, exact, limits
-from pss_check.abstract import Abstraction, abstract
+from pss_check import cli, limits
 from pss_check.check import run_check
+from pss_check.engine import exact
+from pss_check.engine.abstract import Abstraction, abstract
+from pss_check.engine.exact import ExactGraph, decide_mode, decide_property, decide_stmt, state_budget
+from pss_check.engine.explore import Graph, explore
 from pss_check.engine.monitor import response_product
 from pss_check.engine.packed import property_exprs
-from pss_check.exact import ExactGraph, decide_mode, decide_property, decide_stmt, state_budget
-from pss_check.explore import Graph, explore
 from pss_check.props import Verdict, check_property
 from pss_spec import DEFAULT_SPEC, load
 from pss_spec.interp import Interpreter

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from pss_check.engine import PackedResult, explore_packed, sigma_index
+from pss_check.engine.explore import Graph, explore, monotone_counters
 from pss_check.engine.keyset import KeySet, first_of_each
-from pss_check.explore import Graph, explore, monotone_counters
 from pss_check.export_promela import TickModel, build_model, property_exprs
 from pss_spec import load
 from pss_spec.interp import Interpreter

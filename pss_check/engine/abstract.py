@@ -45,8 +45,9 @@ from pss_spec.expr import (
 )
 from pss_spec.model import Apply, Assign, If, Spec, Stmt, StmtVisitor, Variable
 
-from . import limits, solver
-from .show import show
+from .. import limits
+from ..show import show
+from . import solver
 from .vec import VecEval, number_statements
 
 __all__ = ["Abstraction", "InputClass", "SymTick", "Unsupported", "abstract", "class_inputs", "failsafe_inputs",

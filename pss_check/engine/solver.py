@@ -42,7 +42,7 @@ from pss_spec.expr import (
 )
 from pss_spec.model import Spec
 
-from . import limits
+from .. import limits
 
 __all__ = [
     "SAT",

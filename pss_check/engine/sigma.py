@@ -1,7 +1,7 @@
 """Per-state class reduction: the tick's behaviour as a function of (state predicates, input class).
 
 Every condition, assigned value, the mode, statement coverage and every property of one tick is
-a boolean term over input atoms and *state predicates* (:class:`pss_check.abstract.SymTick`).
+a boolean term over input atoms and *state predicates* (:class:`pss_check.engine.abstract.SymTick`).
 For a discrete state, the valuation of all state predicates is its **sigma**; every state with
 the same sigma (and the same values of the value variables) makes the same branch decisions for
 every input class. So, per distinct sigma (cached), the term DAG is evaluated on the whole
@@ -13,7 +13,7 @@ invariant fails in a state iff some class violates it under the state's sigma.
 
 State expressions (``("s", expr)`` leaves of the symbolic tick, and the state predicates) are
 typed :mod:`pss_spec.expr` trees over the state variables, evaluated on arrays of states by the
-numpy backend :class:`pss_check.vec.VecEval` (:func:`state_eval`).
+numpy backend :class:`pss_check.engine.vec.VecEval` (:func:`state_eval`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import numpy as np
 from pss_spec.expr import BOOL, Expr
 from pss_spec.model import Apply, Assign, If, Spec
 
-from . import limits
+from .. import limits
 from .abstract import Abstraction, Unsupported, _atoms_of, eval_terms
 from .vec import VecEval, number_statements
 

@@ -2,7 +2,7 @@
 
 Each BFS level is processed as whole arrays. The state predicates of the symbolic tick are
 evaluated on the frontier; states are grouped by their valuation (*sigma*, with the value
-variables' values); per new sigma :class:`pss_check.sigma.SigmaEngine` evaluates the tick's term
+variables' values); per new sigma :class:`pss_check.engine.sigma.SigmaEngine` evaluates the tick's term
 DAG on all input classes at once and groups the classes by their effect on the state (selected
 guarded value of every variable, and the mode). Each state is stepped only with one
 representative per group; successors are computed from the selected guarded values. Properties,
@@ -33,9 +33,9 @@ from pss_spec.expr import BOOL, BinOp, Compare, Const, Name, walk
 from pss_spec.limits import MAX_TICK_COUNT
 from pss_spec.model import Assign, If, Spec, Stmt
 
-from . import limits
+from .. import limits
+from ..collectors import Collector, SigmaChunk, default_collectors
 from .abstract import Abstraction
-from .collectors import Collector, SigmaChunk, default_collectors
 from .sigma import SigmaEngine, failsafe_ids
 from .vec import StepResult, VecEval, number_statements, step
 

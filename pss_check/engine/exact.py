@@ -1,6 +1,6 @@
 """The exact graph as a source of evidence: the whole graph decides what the budgeted fast path left unknown.
 
-:func:`pss_check.check.run_check` explores within ``max_states`` (:mod:`pss_check.explore`) and
+:func:`pss_check.check.run_check` explores within ``max_states`` (:mod:`pss_check.engine.explore`) and
 falls back on the compositional over-approximation (:mod:`pss_check.compose`) beyond it. Where
 both leave a verdict unknown, :class:`ExactGraph` explores the **whole** graph with the packed
 engine (:func:`pss_check.engine.explore_packed`), within :data:`pss_check.limits.EXACT_MAX_STATES`
@@ -29,14 +29,14 @@ import numpy as np
 
 from pss_spec.model import Property, Spec
 
-from . import limits
+from .. import limits
+from ..props import Tick, Verdict, eval_on_tick, may_hold_on_tick, replay, response_violated
+from . import PackedResult, explore_packed
 from .abstract import Abstraction, class_inputs
-from .engine import PackedResult, explore_packed
-from .engine.monitor import response_product
-from .engine.omega import omega_unsound
-from .engine.scan import FailsafeQuery, Query, ScanResult, scan
 from .explore import monotone_counters
-from .props import Tick, Verdict, eval_on_tick, may_hold_on_tick, replay, response_violated
+from .monitor import response_product
+from .omega import omega_unsound
+from .scan import FailsafeQuery, Query, ScanResult, scan
 from .sigma import SigmaEngine, failsafe_ids
 
 __all__ = ["SOURCE", "ExactGraph", "state_budget"]
@@ -277,7 +277,7 @@ def decide_mode(ex: ExactGraph, m: int) -> tuple[str, list[int]] | None:
 
 def decide_stmt(ex: ExactGraph, sid: int) -> tuple[str, list[int]] | None:
     """("live", classes from reset whose last tick runs statement sid, replayed) or ("dead", [])."""
-    from .reach import run_classes
+    from ..reach import run_classes
     if ex.graph() is None:
         return None
     found = ex.first(f"stmt/{sid}")
