@@ -170,6 +170,10 @@ class Decision:
     def known(self) -> bool:
         return self.outcome != "unknown"
 
+    def why(self, default: str) -> str:
+        """The first abstaining source's note, or ``default`` when none left one."""
+        return self.notes[0][1].text if self.notes else default
+
     def note_of(self, source: str) -> Note | None:
         """The note of the abstaining source named ``source``, if it left one."""
         return next((n for s, n in self.notes if s == source), None)

@@ -15,7 +15,7 @@
   lazily, within its budget; what it decides is recorded (``ExactGraph.decided``) for the
   report's ``note[exact]``.
 
-Each source computes its answer to a query once (:class:`_Cached`); ``witness``, ``excludes``
+Each source computes its answer to a query once (:class:`CachedSource`); ``witness``, ``excludes``
 and ``why_not`` read that one judgement.
 """
 
@@ -59,8 +59,8 @@ from .reach import (
     trap_path_by_cone,
 )
 
-__all__ = ["COMPOSITIONAL", "CONE", "EXACT", "GRAPH", "CompositionalSource", "ConeSource", "CounterBound",
-           "CounterPattern", "ExactSource", "GraphSource", "Sources", "Traps", "sources_for"]
+__all__ = ["COMPOSITIONAL", "CONE", "EXACT", "GRAPH", "CachedSource", "CompositionalSource", "ConeSource",
+           "CounterBound", "CounterPattern", "ExactSource", "GraphSource", "Sources", "Traps", "sources_for"]
 
 #: the sources' names (``Decision.decided_by``)
 GRAPH = "exact search"
@@ -102,8 +102,10 @@ class Traps:
     reason: str = ""
 
 
-class _Cached:
-    """One judgement per query (see the module doc); subclasses implement :meth:`judge`."""
+class CachedSource:
+    """A source that computes one judgement per query — ``(witness, proof, note)``, at most one of
+    the first two — and answers ``witness``, ``excludes`` and ``why_not`` from it (the
+    :class:`pss_check.evidence.EvidenceSource` protocol); subclasses implement :meth:`judge`."""
 
     name: str
 
@@ -166,8 +168,10 @@ def _counter_on(ab: Abstraction, cg: Graph, v: str, j: int, src: str) -> _Judgem
     return None, None, Note("the incrementing cycle of the over-approximation does not replay")
 
 
-class GraphSource(_Cached):
-    """The budgeted exact search: witnesses always, exclusions only where it is complete."""
+class GraphSource(CachedSource):
+    """The budgeted exact search: witnesses always, exclusions only where it is complete. Its
+    witness data: a mode's first tick count, a counter's :class:`CounterPattern`, a property's
+    Verdict, the trap states (:class:`Traps`); a statement's witness is the search's own record."""
 
     name = GRAPH
 
@@ -197,7 +201,7 @@ class GraphSource(_Cached):
         return _NONE
 
 
-class CompositionalSource(_Cached):
+class CompositionalSource(CachedSource):
     """The compositional over-approximation and its component graphs (see the module doc)."""
 
     name = COMPOSITIONAL
@@ -272,7 +276,7 @@ class CompositionalSource(_Cached):
                          f"{self.max_classes}"))
 
 
-class ConeSource(_Cached):
+class ConeSource(CachedSource):
     """Cones of components explored exactly: statements and modes witnessed (replayed) or
     excluded on them, counters bounded on their upstream-closed cone, responses decided on a
     response cone, trap states reached for real. ``seconds``: the response cones' time."""
@@ -331,7 +335,7 @@ class ConeSource(_Cached):
         return _NONE
 
 
-class ExactSource(_Cached):
+class ExactSource(CachedSource):
     """The whole exact graph (:class:`pss_check.engine.exact.ExactGraph`, explored on the first query);
     what it decides is appended to ``exact.decided`` (the query's label)."""
 

@@ -33,7 +33,7 @@ def run(ctx: Context) -> bool:
                 bounded.append(f"{var.name} <= {b.bound}" + (f" ({b.reason})" if b.reason else ""))
         else:
             unknown = True
-            reason = d.notes[-1][1].text if d.notes else "the exact search is truncated and no decomposition"
+            reason = d.why("the exact search is truncated and no decomposition")
             ctx.findings.append(Finding("warning", "unknown", f"counter {var.name}: bounded? unknown ({reason})",
                                         var.loc, data={"counter": var.name}))
     if bounded:

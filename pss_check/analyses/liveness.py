@@ -32,7 +32,7 @@ def run(ctx: Context) -> bool:
                                     spec.states[0].loc, det, data={"count": 0}))
     else:
         unknown = True
-        reason = d.notes[0][1].text if d.notes else "exact search truncated and no compositional decomposition"
+        reason = d.why("exact search truncated and no compositional decomposition")
         ctx.findings.append(Finding("warning", "unknown", f"states from which {z} can never be reached again: "
                                     f"unknown ({reason})", spec.states[0].loc, data={"count": -1}))
     # totality: the sequential semantics is total by construction (no rule applies -> default)

@@ -36,6 +36,7 @@ from pss_check.sources import (
     CONE,
     EXACT,
     GRAPH,
+    CachedSource,
     CounterBound,
     CounterPattern,
     ExactSource,
@@ -71,8 +72,11 @@ class Fake:
         return self.n
 
 
-def test_fake_is_a_source() -> None:
+def test_fake_and_real_sources_are_sources(dead_spec: Any) -> None:
     assert isinstance(Fake("a"), EvidenceSource)
+    _g, _ab, src = _sources(dead_spec, 3)
+    for s in (src.graph, src.compositional, src.cone, src.exact):
+        assert isinstance(s, EvidenceSource) and isinstance(s, CachedSource)
 
 
 def test_first_witness_decides_and_later_sources_are_not_asked() -> None:
@@ -110,6 +114,7 @@ def test_unknown_keeps_every_note_in_order() -> None:
     assert (d.outcome, d.decided_by, d.known, d.witness, d.proof) == ("unknown", None, False, None, None)
     assert [s for s, _n in d.notes] == ["a", "c"]
     assert d.note_of("a") == Note("one", 1) and d.note_of("b") is None
+    assert d.why("default") == "one" and decide(Q, [Fake("b")]).why("default") == "default"
     assert decide(Q, []) == Decision(Q, "unknown")
 
 
