@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from pss_check import check, cli, compose, diff, exact, explore, limits, reach, robustness, solver
+from pss_check import check, cli, compose, diff, limits, reach, robustness, sources
+from pss_check.engine import exact, explore, solver
 
 
 @pytest.mark.parametrize(("func", "param", "value"), [
@@ -29,7 +30,8 @@ from pss_check import check, cli, compose, diff, exact, explore, limits, reach, 
     (compose.response_check, "max_alts", limits.FREE_MAX_ALTS),
     (reach.closed_cone, "max_states", limits.CONE_MAX_STATES),
     (reach.free_cone, "max_states", limits.CONE_MAX_STATES),
-    (reach.liveness, "max_classes", limits.LIVENESS_MAX_CLASSES),
+    (reach.calming_class, "max_classes", limits.LIVENESS_MAX_CLASSES),
+    (sources.CompositionalSource, "max_classes", limits.LIVENESS_MAX_CLASSES),
     (robustness.analyse, "max_states", limits.CLI_MAX_STATES),
     (robustness.analyse, "timeout_ms", limits.TIMEOUT_MS),
     (diff.diff_specs, "max_states", limits.DIFF_MAX_STATES),
@@ -54,6 +56,6 @@ def test_no_literal_budget_outside_limits() -> None:
     root = Path(limits.__file__).parent
     pat = re.compile(r"\b(max_states|max_product|max_alts|max_cap|chunk_rows|max_classes|timeout_ms|max_depth)"
                      r"\s*(:\s*int\s*)?=\s*[0-9]")
-    bad = [f"{p.name}:{i}" for p in sorted(root.glob("*.py")) if p.name != "limits.py"
+    bad = [f"{p.relative_to(root)}:{i}" for p in sorted(root.rglob("*.py")) if p.name != "limits.py"
            for i, line in enumerate(p.read_text().splitlines(), 1) if pat.search(line)]
     assert bad == []
