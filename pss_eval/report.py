@@ -112,6 +112,9 @@ def build_summary(res: StudyResult, argv: Sequence[str] | None = None) -> dict[s
             "execution": {"passes": run.passes, "lanes_run": run.lanes_run, "unit_runs": run.unit_runs,
                           "busy_s": run.busy_s, "memo_hits": run.memo_hits, "memo_misses": run.memo_misses},
             "paper": PAPER.get(name),
+            # means over all target successes: defined where the reference's Avg (a mean of
+            # per-slot means) is NaN because some slot has no target success
+            "pooled": _pooled(run.records),
         }
     for a, b in comparisons(res):
         m = pair_outcomes(res.runs[a].records, res.runs[b].records)
@@ -122,7 +125,8 @@ def build_summary(res: StudyResult, argv: Sequence[str] | None = None) -> dict[s
             cfg = doc["configs"][name]
             doc["sweep"].append({"v_limit_kmh": v, "config": name, "TSR": cfg["rates"]["TSR"]["rate"],
                                  "TSR_lo": cfg["rates"]["TSR"]["lo"], "TSR_hi": cfg["rates"]["TSR"]["hi"],
-                                 "APT": cfg["avg"]["APT"], "paper": PAPER.get(name)})
+                                 "APT": _apt(cfg), "APT_pooled": cfg["avg"]["APT"] is None,
+                                 "paper": PAPER.get(name)})
     return _num(doc)
 
 
@@ -132,6 +136,26 @@ def _write_csv(path: Path, header: Sequence[str], rows: Sequence[Sequence[Any]])
         w.writerow(header)
         for r in rows:
             w.writerow(["" if v is None else v for v in r])
+
+
+def _pooled(records: list[Any]) -> dict[str, float | None]:
+    ts = [r for r in records if r.outcome == Outcome.TARGET_SUCCESS]
+    if not ts:
+        return {"APE": None, "AOE": None, "APT": None}
+    return {"APE": float(np.mean([r.pos_err_m for r in ts])), "AOE": float(np.mean([r.orient_err_deg for r in ts])),
+            "APT": float(np.mean([r.time_s for r in ts]))}
+
+
+def _apt(c: dict[str, Any]) -> float | None:
+    """The reference's APT (`Avg` row), or the pooled mean where that is undefined."""
+    return c["avg"]["APT"] if c["avg"]["APT"] is not None else c["pooled"]["APT"]
+
+
+def _succ(c: dict[str, Any], key: str, nd: int) -> str:
+    """A success mean for the headline: the reference's Avg, else the pooled mean marked *."""
+    if c["avg"][key] is not None:
+        return _fmt(c["avg"][key], nd)
+    return "–" if c["pooled"][key] is None else f"{_fmt(c['pooled'][key], nd)}*"
 
 
 def _fmt(v: Any, nd: int = 2) -> str:
@@ -238,13 +262,16 @@ def _figures(out: Path, doc: dict[str, Any]) -> list[str]:
             ax.plot(*zip(*sorted(pap), strict=True), "x--", color="grey", label="paper (sweep)")
     in_sweep = {s["config"] for s in doc["sweep"]}
     markers = iter("sD^v<>phH*P")
+    pooled = any(s["APT_pooled"] for s in sweep)
     for name, c in cfgs.items():
-        if name in in_sweep or c["avg"]["APT"] is None:
+        if name in in_sweep or _apt(c) is None:
             continue
+        pooled = pooled or c["avg"]["APT"] is None
         r = c["rates"]["TSR"]
-        ax.errorbar([c["avg"]["APT"]], [r["rate"]], yerr=[[r["rate"] - r["lo"]], [r["hi"] - r["rate"]]],
+        ax.errorbar([_apt(c)], [r["rate"]], yerr=[[r["rate"] - r["lo"]], [r["hi"] - r["rate"]]],
                     fmt=next(markers, "o"), capsize=3, label=c["label"])
-    ax.set_xlabel("APT: mean parking time of target successes [s]")
+    ax.set_xlabel("APT: mean parking time of target successes [s]"
+                  + ("\n(pooled over all of them where some slot has none)" if pooled else ""))
     ax.set_ylabel("TSR [%] (Wilson 95 % interval)")
     ax.set_title("TSR vs APT")
     ax.grid(alpha=0.3)
@@ -314,11 +341,13 @@ def _markdown(doc: dict[str, Any], res: StudyResult, files: list[str]) -> str:
         lines.append(
             f"| {c['label']} | {_fmt(r['TSR']['rate'])} ({_fmt(r['TSR']['lo'], 1)}–{_fmt(r['TSR']['hi'], 1)}) | "
             f"{_fmt(r['CR']['rate'])} | {_fmt(r['OR']['rate'])} | {_fmt(r['TR']['rate'])} | "
-            f"{_fmt(r['TFR']['rate'])} | {_fmt(ntr)} | {_fmt(c['avg']['APE'], 3)} | {_fmt(c['avg']['AOE'], 3)} | "
-            f"{_fmt(c['avg']['APT'])} | {_fmt(paper.get('TSR'))} | {_fmt(paper.get('APT'))} | {test} |")
+            f"{_fmt(r['TFR']['rate'])} | {_fmt(ntr)} | {_succ(c, 'APE', 3)} | {_succ(c, 'AOE', 3)} | "
+            f"{_succ(c, 'APT', 2)} | {_fmt(paper.get('TSR'))} | {_fmt(paper.get('APT'))} | {test} |")
     lines += ["", "b/c: attempts only the policy alone / only the configuration parks in the target; p: exact "
               "McNemar (two-sided). Rates are of all attempts; APE/AOE/APT are means of per-slot means over "
-              "target successes (as `network_evaluator.py`).", ""]
+              "target successes (as `network_evaluator.py`); * where a slot has no target success that mean "
+              "is undefined (NaN, as the reference's), and the value marked * is the mean over all target "
+              "successes instead.", ""]
     if m["rounds"] > 1:
         lines += ["## Per-round variability (mean ± sd over rounds of the Avg row)", "",
                   "| configuration | TSR | CR | TR | APT [s] |", "|---|---|---|---|---|"]

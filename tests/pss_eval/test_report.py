@@ -1,0 +1,29 @@
+"""pss_eval.report: success means where the reference's Avg is undefined."""
+
+from __future__ import annotations
+
+import math
+
+from pss_eval.report import _apt, _pooled, _succ
+from sim.judge import Outcome
+from sim.metrics import AttemptRecord
+
+
+def _rec(outcome: int, t: float, pe: float) -> AttemptRecord:
+    return AttemptRecord("2-2", 0, 0, 0, 0.0, 0.0, 0.0, int(outcome), 0.0, 0.0, 0.0, t, 0, pe, 1.0, 0.0, 1)
+
+
+def test_pooled_means_use_target_successes_only() -> None:
+    recs = [_rec(Outcome.TARGET_SUCCESS, 20.0, 0.2), _rec(Outcome.TARGET_SUCCESS, 22.0, 0.4),
+            _rec(Outcome.COLLISION, 5.0, math.nan)]
+    p = _pooled(recs)
+    assert p["APT"] == 21.0 and math.isclose(p["APE"], 0.3) and p["AOE"] == 1.0
+    assert _pooled([_rec(Outcome.COLLISION, 5.0, math.nan)]) == {"APE": None, "AOE": None, "APT": None}
+
+
+def test_the_reference_avg_wins_and_the_pooled_mean_is_marked() -> None:
+    defined = {"avg": {"APT": 19.5}, "pooled": {"APT": 21.0}}
+    undefined = {"avg": {"APT": None}, "pooled": {"APT": 21.0}}
+    assert _apt(defined) == 19.5 and _succ(defined, "APT", 2) == "19.50"
+    assert _apt(undefined) == 21.0 and _succ(undefined, "APT", 2) == "21.00*"
+    assert _succ({"avg": {"APT": None}, "pooled": {"APT": None}}, "APT", 2) == "–"
