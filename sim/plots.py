@@ -11,7 +11,6 @@ import numpy as np
 from sim.evaluate import EvalConfig, EvalRun, evaluate
 from sim.geometry import rect_corners
 from sim.judge import OUTCOMES
-from sim.shield import SCALAR_MODES
 from sim.vehicle import VehicleParams
 from sim.world import LotMap, Obstacles, load_lot
 
@@ -102,9 +101,13 @@ def _single(policy: str, shield: str, slot: str, pose: int, lot: LotMap) -> Eval
     return run
 
 
-def plot_controls(run: EvalRun, lane: int, out: Path) -> Path:
+def plot_controls(run: EvalRun, lane: int, out: Path, modes: tuple[str, ...] | None = None) -> Path:
     """Throttle/brake, steer and reverse over time: nominal dashed, applied solid; shield
-    overrides shaded, modes as a band."""
+    overrides shaded, modes as a band (named as the spec names them: `modes`, by default the
+    default spec's)."""
+    from sim.shield import spec_modes
+
+    modes = modes if modes is not None else spec_modes("default")
     plt = _plt()
     res = run.results[0]
     assert res.decisions is not None
@@ -131,8 +134,8 @@ def plot_controls(run: EvalRun, lane: int, out: Path) -> Path:
     # the shield's operational state per decision, named as in the spec (z1..z6, failsafe)
     axes[3].step(t, mode, where="post", color="black", lw=1.2)
     axes[3].scatter(t, mode, c=mode, cmap="tab10", vmin=0, vmax=9, s=6, zorder=3)
-    axes[3].set_yticks(range(len(SCALAR_MODES)), SCALAR_MODES, fontsize=7)
-    axes[3].set_ylim(-0.5, len(SCALAR_MODES) - 0.5)
+    axes[3].set_yticks(range(len(modes)), modes, fontsize=7)
+    axes[3].set_ylim(-0.5, len(modes) - 0.5)
     axes[3].grid(alpha=0.3)
     axes[3].set_ylabel("mode")
     axes[3].set_xlabel("time in attempt [s] (red: shield override)")
@@ -206,7 +209,10 @@ def plot_command(args: argparse.Namespace) -> list[Path]:
         run = _single(args.policy, args.shield, args.slot, args.pose, lot)
         lane = len(run.records) - 1
         if args.what in ("controls", "all"):
-            written.append(plot_controls(run, lane, out / f"controls_{args.slot}_{args.pose}.png"))
+            from sim.shield import spec_modes
+
+            modes = spec_modes("default" if args.shield == "none" else args.shield)
+            written.append(plot_controls(run, lane, out / f"controls_{args.slot}_{args.pose}.png", modes))
         if args.what in ("gif", "all"):
             written.append(save_gif(run, lane, out / f"attempt_{args.slot}_{args.pose}.gif"))
     return written

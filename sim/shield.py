@@ -15,11 +15,20 @@ import numpy as np
 
 from sim.vehicle import COMMAND_DTYPE
 
-__all__ = ["INPUT_NAMES", "SCALAR_MODES", "ShieldAdapter", "ShieldUnavailable", "resolve_spec"]
+__all__ = ["INPUT_NAMES", "ShieldAdapter", "ShieldUnavailable", "resolve_spec", "spec_modes"]
 
+#: the signals the simulator offers a shield (`sim.runner`): a spec's inputs must be among them;
+#: the adapter feeds each spec the inputs it declares, and reads its modes from the spec
 INPUT_NAMES = ("x", "y", "yaw", "vx", "vy", "vz", "x_goal", "gear",
                "throttle", "brake", "steer", "reverse")
-SCALAR_MODES = ("z1", "z2", "z3", "z4", "z5", "z6", "failsafe")
+
+
+def spec_modes(spec: str | Any = "default") -> tuple[str, ...]:
+    """The operational states of a spec (path, 'default' or a loaded Spec), in the spec's order."""
+    import pss_spec
+
+    loaded = pss_spec.load(resolve_spec(spec)) if isinstance(spec, str) else spec
+    return tuple(loaded.modes)
 
 
 class ShieldUnavailable(RuntimeError):
@@ -63,6 +72,7 @@ class ShieldAdapter:
                 mod = pss_codegen.build(self.spec_path) if spec_obj is None else _built(spec_obj)
                 self._batch = mod.BatchShield(n)
                 self.modes: tuple[str, ...] = tuple(mod.BatchShield.MODES)
+                self.inputs: tuple[str, ...] = tuple(mod.BatchShield.INPUTS)
                 self.backend = "codegen"
             except (ImportError, AttributeError) as exc:  # absent, or a bare namespace
                 errors.append(f"pss_codegen: {exc}")
@@ -72,12 +82,17 @@ class ShieldAdapter:
 
                 loaded = pss_spec.load(self.spec_path) if spec_obj is None else spec_obj
                 self._scalar = [pss_spec.Interpreter(loaded) for _ in range(n)]
-                self.modes = SCALAR_MODES
+                self.modes = tuple(loaded.modes)
+                self.inputs = tuple(i.name for i in loaded.inputs)
                 self.backend = "interpreter"
             except (ImportError, AttributeError) as exc:
                 errors.append(f"pss_spec: {exc}")
         if not self.backend:
             raise ShieldUnavailable("no shield runtime importable: " + "; ".join(errors))
+        unknown = [k for k in self.inputs if k not in INPUT_NAMES]
+        if unknown:  # refused before the drive, never a KeyError mid-drive
+            raise ShieldUnavailable(f"{self.spec_path}: input(s) {', '.join(unknown)} are not signals the "
+                                    f"simulator provides ({', '.join(INPUT_NAMES)})")
         self.reset()
 
     @property
@@ -120,7 +135,7 @@ class ShieldAdapter:
         """One 10 Hz supervisor step on all lanes; returns (commands, mode index, failsafe)."""
         cmd = np.zeros(self.n, dtype=COMMAND_DTYPE)
         if self._batch is not None:
-            out = self._batch.step({k: np.asarray(inputs[k]) for k in INPUT_NAMES})
+            out = self._batch.step({k: np.asarray(inputs[k]) for k in self.inputs})
             cmd["throttle"] = np.asarray(out["throttle"], dtype=float)
             cmd["brake"] = np.asarray(out["brake"], dtype=float)
             cmd["steer"] = np.asarray(out["steer"], dtype=float)
@@ -131,7 +146,7 @@ class ShieldAdapter:
         mode = np.zeros(self.n, dtype=np.int64)
         fs = np.zeros(self.n, dtype=bool)
         for i, sh in enumerate(self._scalar):
-            row = {k: _scalar(inputs[k][i]) for k in INPUT_NAMES}
+            row = {k: _scalar(inputs[k][i]) for k in self.inputs}
             out = sh.step(row)
             cmd[i] = (float(out["throttle"]), float(out["brake"]), float(out["steer"]),
                       bool(out["reverse"]))

@@ -8,7 +8,7 @@ import pytest
 from sim.evaluate import EvalConfig, evaluate
 from sim.expert import ExpertPolicy
 from sim.judge import Outcome
-from sim.shield import SCALAR_MODES, ShieldAdapter, ShieldUnavailable
+from sim.shield import INPUT_NAMES, ShieldAdapter, ShieldUnavailable, spec_modes
 
 # the expert plans with rsplan (to be declared in pyproject); skip loudly until it is
 RSPLAN = pytest.importorskip("rsplan", reason="rsplan not installed: pip install rsplan")
@@ -67,6 +67,24 @@ def test_expert_with_shield_parks(reset):
     assert all(r.outcome == Outcome.TARGET_SUCCESS for r in run.records)
     # the gear rule (R0, z3) fires on every attempt's first decision; its throttle 0.5 equals the
     # expert's own first command (the human grid's maximum), so it need not count as an override
-    z3 = SCALAR_MODES.index("z3")
+    z3 = spec_modes("default").index("z3")
     firsts = [res.decisions[0]["mode"] for res in run.results]
     assert all((m == z3).all() for m in firsts)
+
+
+@pytest.mark.parametrize("backend", ["codegen", "interpreter"])
+def test_inputs_and_modes_come_from_the_spec(backend, tmp_path):
+    import pss_spec
+
+    spec = pss_spec.load(pss_spec.DEFAULT_SPEC)
+    sh = ShieldAdapter("default", 2, backend)
+    assert sh.modes == tuple(spec.modes) and sh.inputs == tuple(i.name for i in spec.inputs)
+    # a spec input the simulator does not provide is refused when the adapter is built
+    text = pss_spec.DEFAULT_SPEC.read_text().replace(
+        "\ninputs:\n", "\ninputs:\n  wheel_speed: {type: real, unit: m/s, range: [0, 40], description: not simulated}\n", 1)
+    path = tmp_path / "extra_input.yaml"
+    path.write_text(text)
+    assert "wheel_speed" in [i.name for i in pss_spec.load(path).inputs]
+    with pytest.raises(ShieldUnavailable, match="wheel_speed"):
+        ShieldAdapter(str(path), 2, backend)
+    assert "wheel_speed" not in INPUT_NAMES
