@@ -80,8 +80,8 @@ def test_inputs_and_modes_come_from_the_spec(backend, tmp_path):
     sh = ShieldAdapter("default", 2, backend)
     assert sh.modes == tuple(spec.modes) and sh.inputs == tuple(i.name for i in spec.inputs)
     # a spec input the simulator does not provide is refused when the adapter is built
-    text = pss_spec.DEFAULT_SPEC.read_text().replace(
-        "\ninputs:\n", "\ninputs:\n  wheel_speed: {type: real, unit: m/s, range: [0, 40], description: not simulated}\n", 1)
+    extra = "  wheel_speed: {type: real, unit: m/s, range: [0, 40], description: not simulated}\n"
+    text = pss_spec.DEFAULT_SPEC.read_text().replace("\ninputs:\n", "\ninputs:\n" + extra, 1)
     path = tmp_path / "extra_input.yaml"
     path.write_text(text)
     assert "wheel_speed" in [i.name for i in pss_spec.load(path).inputs]
