@@ -45,7 +45,7 @@ from pss_spec.expr import (
 from pss_spec.model import Apply, Assign, If, Spec, Stmt
 
 from .engine import solver
-from .engine.abstract import SymTick, Unsupported, Value, _atoms_of
+from .engine.abstract import SymTick, Unsupported, Value, feature_groups
 from .show import show
 
 __all__ = ["Breakpoints", "NotExact", "ParamTick", "ParamUse", "Piece", "breakpoints", "exact_value",
@@ -331,7 +331,7 @@ def breakpoints(spec: Spec, name: str, timeout_ms: int = solver.timeout_ms_defau
     except Unsupported as exc:
         raise NotExact(f"the symbolic tick with {name} symbolic: {exc}") from None
     feats = sym.terms.maximal_pure(roots)
-    comps = _components(spec, sym, feats)
+    comps, _ = feature_groups(spec, sym, feats, _inputs_of)  # guard names count as their inputs here
     classes: list[_Class] = []
     stats: dict[str, int] = {}
     literal_text: list[str] = []
@@ -360,30 +360,6 @@ def breakpoints(spec: Spec, name: str, timeout_ms: int = solver.timeout_ms_defau
 
 def show_literal(lt: solver.ParamLiteral) -> str:
     return lt.text if lt.root is None else f"{lt.text} (root {lt.root})"
-
-
-def _components(spec: Spec, sym: SymTick, feats: list[int]) -> list[list[int]]:
-    """Feature indices grouped by the inputs they read (union-find), as the abstraction does."""
-    parent: dict[str, str] = {}
-
-    def find(a: str) -> str:
-        while parent.setdefault(a, a) != a:
-            a = parent[a]
-        return a
-
-    names_of: list[set[str]] = []
-    for f in feats:
-        names: set[str] = set()
-        for a in _atoms_of(sym, f):
-            names |= _inputs_of(spec, sym.atoms[a])
-        names_of.append(names)
-        ns = sorted(names)
-        for n in ns[1:]:
-            parent[find(n)] = find(ns[0])
-    groups: dict[str, list[int]] = {}
-    for i, names in enumerate(names_of):
-        groups.setdefault(find(min(names)) if names else "", []).append(i)
-    return [groups[k] for k in sorted(groups)]
 
 
 def _classes(ci: int, tr: solver.ParamZ3Expr, fz: list[Any], lits: list[solver.ParamLiteral], lo: Fraction,

@@ -578,17 +578,14 @@ def _default(spec: Spec, name: str) -> float | int | bool:
     return int(v) if inp.type.base == "int" else float(v)
 
 
-def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.timeout_ms_default) -> Abstraction:
-    """Symbolically execute the tick, extract the features and enumerate the input classes."""
-    sym = SymTick(spec)
-    sym.execute()
-    roots = sym.roots()
-    sym.prop_ctx = True
-    for e in props:
-        roots.append(sym.prop_term(e))
-    feats = sym.terms.maximal_pure(roots)
-    feats.sort(key=lambda t: term_text(sym, t))
-    # group features by the inputs they read (classes of independent groups multiply)
+
+def feature_groups(spec: Spec, sym: SymTick, feats: list[int],
+                   inputs_of: Callable[[Spec, Expr], set[str]] | None = None
+                   ) -> tuple[list[list[int]], list[set[str]]]:
+    """Feature indices grouped by the inputs they read (union-find), groups in the order of their
+    root input's name; and the input names each feature reads (``inputs_of`` of its atoms, by
+    default :func:`_inputs_of`)."""
+    inputs_of = inputs_of or _inputs_of
     parent: dict[str, str] = {}
 
     def find(a: str) -> str:
@@ -600,15 +597,28 @@ def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.ti
     for f in feats:
         names: set[str] = set()
         for t in _atoms_of(sym, f):
-            names |= _inputs_of(spec, sym.atoms[t])
+            names |= inputs_of(spec, sym.atoms[t])
         f_inputs.append(names)
         ns = sorted(names)
         for a in ns[1:]:
             parent[find(a)] = find(ns[0])
     groups: dict[str, list[int]] = {}
     for fi, names in enumerate(f_inputs):
-        root = find(min(names)) if names else ""
-        groups.setdefault(root, []).append(fi)
+        groups.setdefault(find(min(names)) if names else "", []).append(fi)
+    return [groups[k] for k in sorted(groups)], f_inputs
+
+def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.timeout_ms_default) -> Abstraction:
+    """Symbolically execute the tick, extract the features and enumerate the input classes."""
+    sym = SymTick(spec)
+    sym.execute()
+    roots = sym.roots()
+    sym.prop_ctx = True
+    for e in props:
+        roots.append(sym.prop_term(e))
+    feats = sym.terms.maximal_pure(roots)
+    feats.sort(key=lambda t: term_text(sym, t))
+    # group features by the inputs they read (classes of independent groups multiply)
+    groups, f_inputs = feature_groups(spec, sym, feats)
     comp_classes: list[list[tuple[dict[int, bool], dict[str, Any]]]] = []
     complete = True
     over: list[str] = []
@@ -616,8 +626,7 @@ def abstract(spec: Spec, props: Iterable[Expr] = (), timeout_ms: int = solver.ti
     excluded: list[str] = []
     repaired: list[str] = []
     components: list[list[str]] = []
-    for root in sorted(groups):
-        fis = groups[root]
+    for fis in groups:
         tr = solver.Z3Expr(spec, ctx=solver.new_context())  # fresh: same models in every run
         memo: dict[int, Any] = {}
         fz = [_term_z3(sym, feats[i], tr, memo) for i in fis]
