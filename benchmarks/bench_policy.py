@@ -6,6 +6,8 @@ Rows (median over --repeat after a warm-up, torch on --threads CPU threads):
 * AIT — the paper's average inference time: wall time of one ``predict`` at batch 1 (bev_small);
   target <= 10 ms;
 * bev_small per-sample time at batch 384 (one decision tick of the whole protocol); target <= 1 ms;
+  both for ``policy.inference.FastPredictor`` (what the simulator runs) and the training module's
+  ``ParkingModel.predict``, interleaved in one run, with their ratio;
 * the whole decision at batch 384 as the simulator runs it (raster rendering + predict +
   tracking), per sample;
 * e2e_parking forward at batch 1 (4 cameras, for reference; not a target);
@@ -57,12 +59,24 @@ def main() -> None:
 
     model = load_model()
     rows = []
-    d1 = _small_batch(1)
-    ait = _median_s(lambda: model.predict(d1), args.repeat)
-    rows.append({"row": "AIT: bev_small predict, batch 1", "value_ms": 1e3 * ait, "target_ms": 10.0})
-    d384 = _small_batch(384)
-    t384 = _median_s(lambda: model.predict(d384), max(3, args.repeat // 3))
-    rows.append({"row": "bev_small predict, batch 384, per sample", "value_ms": 1e3 * t384 / 384, "target_ms": 1.0})
+    from policy.inference import FastPredictor
+
+    fast = FastPredictor(model)
+    for b, target in ((1, 10.0), (384, 1.0)):
+        d = _small_batch(b)
+        reps = args.repeat if b == 1 else max(3, args.repeat // 3)
+        # interleaved, so both paths see the same machine load; the fast path is what the
+        # simulator runs (policy.sim_policy.TransformerPolicy(fast=True), the default)
+        t_fast, t_eager = [], []
+        for _ in range(2):
+            t_fast.append(_median_s(lambda d=d: fast.predict(d), reps))
+            t_eager.append(_median_s(lambda d=d: model.predict(d), reps))
+        tf, te = min(t_fast), min(t_eager)
+        label = "AIT: bev_small predict, batch 1" if b == 1 else "bev_small predict, batch 384, per sample"
+        rows.append({"row": f"{label} (FastPredictor)", "value_ms": 1e3 * tf / b, "target_ms": target})
+        rows.append({"row": f"{label} (ParkingModel.predict)", "value_ms": 1e3 * te / b, "target_ms": None})
+        rows.append({"row": f"  ParkingModel.predict / FastPredictor at batch {b}", "value_ms": None,
+                     "ratio": te / tf, "target_ms": None})
 
     from policy.sim_policy import TransformerPolicy
     from sim.batch import BatchWorld
@@ -103,7 +117,8 @@ def main() -> None:
     print(f"{'row':<66} {'ms':>10} {'target':>8}")
     for r in rows:
         tgt = "" if r["target_ms"] is None else f"{r['target_ms']:.0f}"
-        print(f"{r['row']:<66} {r['value_ms']:>10.3f} {tgt:>8}")
+        val = f"{r['ratio']:>9.2f}x" if r.get("ratio") is not None else f"{r['value_ms']:>10.3f}"
+        print(f"{r['row']:<66} {val} {tgt:>8}")
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"benchmark": "policy", "threads": args.threads, "rows": rows}, indent=2) + "\n")

@@ -79,13 +79,23 @@ def _cmd_train(args: argparse.Namespace) -> int:
         at_least(opt, value, 0)
     positive("--lr", args.lr)
     at_least("--hint-jitter", args.hint_jitter, 0.0)
+    if not 0.0 <= args.hint_jitter_p <= 1.0:
+        raise UsageError(f"--hint-jitter-p must be within [0, 1], got {args.hint_jitter_p}")
+    if args.train_only is not None and args.init is None:
+        raise UsageError("--train-only fine-tunes part of a trained model: give --init")
     if args.init is not None:
         check_input_file(args.init, "--init")
     cfg = TrainConfig(data=args.data, out=str(_out_dir(args.out)), epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, val_batches=args.val_batches,
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
-                      start_repeat=args.start_repeat)
-    summary = train(cfg, resume=args.resume, progress=not args.quiet)
+                      start_repeat=args.start_repeat, hint_jitter_p=args.hint_jitter_p,
+                      train_only=tuple(args.train_only) if args.train_only else None)
+    try:
+        summary = train(cfg, resume=args.resume, progress=not args.quiet)
+    except ValueError as exc:
+        if "train_only" in str(exc):
+            raise UsageError(f"--train-only: {exc}") from exc
+        raise
     print(f"best epoch {summary['epoch']}: val_loss {summary['val']['val_loss']:.4f}; "
           f"wrote {args.out}/best.safetensors, last.pt, log.jsonl, loss_curves.png")
     return 0
@@ -177,7 +187,13 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--start-repeat", type=int, default=0,
                    help="extra passes per epoch over each episode's first 5 samples (the standing start)")
     t.add_argument("--hint-jitter", type=float, default=0.0,
-                   help="move half the training target hints by up to this many metres per axis")
+                   help="move a share (--hint-jitter-p) of the training target hints by up to this many "
+                        "metres per axis")
+    t.add_argument("--hint-jitter-p", type=float, default=0.5,
+                   help="share of the training samples whose hint --hint-jitter moves")
+    t.add_argument("--train-only", nargs="+", default=None, metavar="PREFIX",
+                   help="optimise only the parameters under these module prefixes, e.g. segmentation_head "
+                        "(the rest frozen, BatchNorm statistics included); needs --init")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
     d = sub.add_parser("dagger", help="aggregate expert labels on the policy's own states, fine-tune",

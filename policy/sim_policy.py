@@ -23,27 +23,37 @@ import torch
 from policy.bev_input import render_inputs
 from policy.decision_memo import DecisionMemo, world_digest
 from policy.faults import FaultConfig, apply_raster_faults, fault_config
+from policy.inference import FastPredictor
 from policy.model import ParkingModel
 from policy.target import draw_target_noise, track_target
 from policy.tokenizer import detokenize
 
-__all__ = ["DEFAULT_CHECKPOINT", "TransformerPolicy", "make_policy"]
+__all__ = ["DEFAULT_CHECKPOINT", "TARGET_MODES", "TransformerPolicy", "make_policy"]
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "bev_small.safetensors"
+#: where the target point fed to the model comes from (TransformerPolicy's ``target``)
+TARGET_MODES = ("tracked", "ground_truth", "oracle_segmentation")
 
 
 class TransformerPolicy:
     """``act(obs, lanes) -> COMMAND_DTYPE`` with the model's own target tracking."""
 
     def __init__(self, model: ParkingModel, *, faults: FaultConfig | None = None, seed: int = 0,
-                 threads: int | None = 2, target: str = "tracked", memo: DecisionMemo | None = None) -> None:
+                 threads: int | None = 2, target: str = "tracked", memo: DecisionMemo | None = None,
+                 fast: bool = True) -> None:
         """``target``: "tracked" (the reference: the model's own segmentation after the first
-        decision) or "ground_truth" (every decision; reference 9.9's alternative, a diagnostic).
+        decision), "ground_truth" (every decision; reference 9.9's alternative, a diagnostic) or
+        "oracle_segmentation" (a diagnostic: tracked with the reference's arithmetic, one decision
+        late, but from the ground-truth label instead of the predicted segmentation, so what
+        remains of the tracking error is the lag and the truncations, not the model's mask).
         ``memo``: reuse the network's output for a lane input seen before (policy.decision_memo;
         what `pss-eval` uses across configurations and speculative reruns); None: every decision
-        runs the network."""
-        if target not in ("tracked", "ground_truth"):
-            raise ValueError(f"target must be 'tracked' or 'ground_truth', not {target!r}")
+        runs the network.
+        ``fast``: decide with ``policy.inference.FastPredictor`` (the same function with folded
+        BatchNorm, channels-last convolutions and batch-first attention; identical tokens in the
+        tests, logits to float32 rounding); False: the training module's own ``predict``."""
+        if target not in TARGET_MODES:
+            raise ValueError(f"target must be one of {', '.join(TARGET_MODES)}, not {target!r}")
         self.target = target
         if model.cfg.input != "raster":
             raise ValueError("the simulator feeds a BEV raster; the camera model needs CARLA images")
@@ -55,6 +65,7 @@ class TransformerPolicy:
             torch.set_num_threads(threads)
         self.last_infer_s = 0.0
         self.memo = memo
+        self.predictor: ParkingModel | FastPredictor = FastPredictor(self.model) if fast else self.model
 
     # -- BatchPolicy -----------------------------------------------------------------------------
     def reset(self, world, lanes: np.ndarray) -> None:
@@ -150,8 +161,13 @@ class TransformerPolicy:
                 "target_noise": torch.from_numpy(noise),
                 "ego_motion": torch.from_numpy(obs.ego_motion[li].astype(np.float32))[:, None, :]}
         t0 = time.perf_counter()
-        seq, seg = self.model.predict(data)
+        seq, seg = self.predictor.predict(data)
         self.last_infer_s += time.perf_counter() - t0
+        if self.target == "oracle_segmentation":
+            _, label = render_inputs(obs.world, obs.x[li], obs.y[li], yaw, li, size_px=self.cfg.bev_size_px,
+                                     res_m=self.cfg.bev_res_m, with_label=True)
+            assert label is not None
+            seg = torch.nn.functional.one_hot(torch.from_numpy(label).long(), seg.shape[1]).permute(0, 3, 1, 2)
         tracked, found = track_target(seg, prev, self.cfg.bev_res_m)
         return seq[:, 1:4].numpy().astype(np.int64), tracked, found
 
@@ -200,7 +216,7 @@ def load_model(path: str | Path | None = None) -> ParkingModel:
 
 
 def make_policy(faults: str | None = None, seed: int = 0, checkpoint: str | Path | None = None,
-                target: str = "tracked", memo: bool = False) -> TransformerPolicy:
+                target: str = "tracked", memo: bool = False, fast: bool = True) -> TransformerPolicy:
     """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` (with ``memo=True``) call."""
     return TransformerPolicy(load_model(checkpoint), faults=fault_config(faults), seed=seed, target=target,
-                             memo=DecisionMemo() if memo else None)
+                             memo=DecisionMemo() if memo else None, fast=fast)

@@ -58,6 +58,10 @@ class TrainConfig:
     # each episode's first start_samples samples are seen start_repeat extra times per epoch
     start_repeat: int = 0
     start_samples: int = 5
+    # train only the parameters under these module prefixes (e.g. ("segmentation_head",): a
+    # tracking-only fine-tune that leaves every control output unchanged for a given input); the
+    # rest are frozen and kept in eval mode (no BatchNorm statistic moves). None: all parameters.
+    train_only: tuple[str, ...] | None = None
 
 
 def batch_tensors(ds: Dataset, idx: np.ndarray, noise_rng: np.random.Generator | None) -> dict[str, torch.Tensor]:
@@ -114,6 +118,32 @@ def _epoch_indices(ds: Dataset, cfg: TrainConfig) -> np.ndarray:
     return np.concatenate([idx, np.tile(early, cfg.start_repeat)])
 
 
+def _trainable(model: ParkingModel, prefixes: tuple[str, ...] | None) -> list[torch.nn.Parameter]:
+    """The parameters to optimise; the others get ``requires_grad=False``."""
+    if prefixes is None:
+        return list(model.parameters())
+    names = [n for n, _ in model.named_parameters()]
+    unknown = [p for p in prefixes if not any(n == p or n.startswith(p + ".") for n in names)]
+    if unknown:
+        raise ValueError(f"train_only: no parameters under {unknown}")
+    keep = []
+    for n, p in model.named_parameters():
+        p.requires_grad_(any(n == q or n.startswith(q + ".") for q in prefixes))
+        if p.requires_grad:
+            keep.append(p)
+    return keep
+
+
+def _set_train_mode(model: ParkingModel, prefixes: tuple[str, ...] | None) -> None:
+    """``model.train()``, except that frozen modules stay in eval mode (BatchNorm, dropout)."""
+    model.train()
+    if prefixes is None:
+        return
+    for name, mod in model.named_modules():
+        if name and not any(name == q or name.startswith(q + ".") or q.startswith(name + ".") for q in prefixes):
+            mod.eval()
+
+
 def _rng_state() -> dict[str, object]:
     return {"torch": torch.get_rng_state()}
 
@@ -147,6 +177,7 @@ def _save_png(log: list[dict[str, float]], path: Path) -> None:
 
 
 def evaluate_val(model: ParkingModel, val: Dataset, cfg: TrainConfig) -> dict[str, float]:
+    """Mean validation losses (fixed noise seed); leaves the model in its training mode."""
     model.eval()
     rng = np.random.default_rng(cfg.seed + 1)
     sums: dict[str, float] = {}
@@ -161,7 +192,7 @@ def evaluate_val(model: ParkingModel, val: Dataset, cfg: TrainConfig) -> dict[st
             for k, v in res.items():
                 sums[k] = sums.get(k, 0.0) + float(v) * len(idx)
             n += len(idx)
-    model.train()
+    _set_train_mode(model, cfg.train_only)
     return {k: v / max(n, 1) for k, v in sums.items()}
 
 
@@ -182,7 +213,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         from safetensors.torch import load_file
 
         model.load_state_dict(load_file(cfg.init), strict=True)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    params = _trainable(model, cfg.train_only)
+    opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     start_epoch, step, best = 0, 0, math.inf
     log: list[dict[str, float]] = []
@@ -193,7 +225,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         sched.load_state_dict(ck["scheduler"])
         torch.set_rng_state(ck["rng"]["torch"])
         start_epoch, step, best, log = ck["epoch"] + 1, ck["step"], ck["best"], ck["log"]
-    model.train()
+    _set_train_mode(model, cfg.train_only)
     t_start = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         rng = np.random.default_rng(cfg.seed * 1000 + epoch)  # shuffling and target noise

@@ -98,9 +98,9 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     check_output_dir(args.out, "--out")  # before the evaluation, not after it
     check_shield(args.shield)
     factory = load_policy_factory(args.policy)
-    if args.checkpoint is not None or args.faults is not None:
+    if args.checkpoint is not None or args.faults is not None or args.target is not None:
         if args.policy != "transformer":
-            raise UsageError("--checkpoint and --faults apply to --policy transformer only")
+            raise UsageError("--checkpoint, --faults and --target apply to --policy transformer only")
         if args.checkpoint is not None and not Path(args.checkpoint).is_file():
             raise UsageError(f"--checkpoint: no such file: {args.checkpoint}")
         if args.faults is not None:
@@ -113,7 +113,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
         base = factory
 
         def factory() -> BatchPolicy:
-            return base(faults=args.faults, seed=args.seed, checkpoint=args.checkpoint)  # type: ignore[call-arg]
+            return base(faults=args.faults, seed=args.seed, checkpoint=args.checkpoint,  # type: ignore[call-arg]
+                        target=args.target or "tracked")
     cfg = _eval_config(args)
     t0 = time.perf_counter()
     run = evaluate(factory, cfg, record_traj=args.save_traj)
@@ -122,6 +123,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     doc = write_outputs(out, run.records, run.slots, rounds=cfg.rounds,
                         attempts_per_slot=run.lot.eval.attempts_per_slot,
                         extra={"meta": {"policy": args.policy, "shield": args.shield,
+                                        **({"target": args.target} if args.target else {}),
                                         "shield_backend": run.shield_backend,
                                         "execution": run.mode, "wall_time_s": round(wall, 3),
                                         "reset_shield_per_attempt":
@@ -199,6 +201,10 @@ def _parser() -> argparse.ArgumentParser:
                     help="transformer weights (safetensors); default: the shipped bev_small")
     ev.add_argument("--faults", default=None,
                     help="transformer perception faults, e.g. target_drift or mask_loss_edge+phantom_target")
+    ev.add_argument("--target", default=None, choices=("tracked", "ground_truth", "oracle_segmentation"),
+                    help="transformer target point: tracked from its own segmentation (the reference, "
+                         "default), the ground truth every decision, or tracked from the ground-truth "
+                         "label (diagnostics, docs/policy.md)")
     ev.add_argument("--shield", default="none", help="spec path, 'default', or 'none'")
     ev.add_argument("--rounds", type=int, default=4)
     ev.add_argument("--tasks", type=int, default=None, help="first N target slots only")

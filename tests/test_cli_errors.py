@@ -91,6 +91,9 @@ USAGE_CASES: list[tuple[str, list[str], str]] = [
     ("pss-sim", ["eval", "--policy", "nope", "--out", "{OUT}"], "unknown policy 'nope'"),
     ("pss-sim", ["eval", "--policy", "expert", "--faults", "target_drift", "--out", "{OUT}"],
      "apply to --policy transformer only"),
+    ("pss-sim", ["eval", "--policy", "expert", "--target", "ground_truth", "--out", "{OUT}"],
+     "apply to --policy transformer only"),
+    ("pss-sim", ["eval", "--policy", "transformer", "--target", "psychic", "--out", "{OUT}"], "invalid choice"),
     # pss-sim plot / record
     ("pss-sim", ["plot", "controls", "--slot", "9-99", "--out", "{OUT}"], "'9-99' is not an evaluation slot"),
     ("pss-sim", ["plot", "controls", "--slot", "3-10", "--out", "{OUT}"], "'3-10' is not an evaluation slot"),

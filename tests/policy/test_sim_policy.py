@@ -113,3 +113,39 @@ def test_dagger_iteration_adds_the_policys_own_states(tmp_path) -> None:
     man = json.loads((tmp_path / "dg" / "data" / "manifest.json").read_text())
     assert any(s["file"].startswith("train-dagger") for s in man["shards"])
     load_model(res["final"])
+
+
+def test_target_modes_feed_different_points_and_unknown_is_an_error() -> None:
+    """ground_truth feeds the true point every decision; oracle_segmentation tracks the true label
+    with the reference's arithmetic (within a pixel and a decision's lag of the truth); tracked
+    uses the model's own mask."""
+    from policy.sim_policy import TARGET_MODES, TransformerPolicy, load_model
+    from sim.judge import JudgeConfig
+    from sim.runner import SimConfig
+
+    assert TARGET_MODES == ("tracked", "ground_truth", "oracle_segmentation")
+    model = load_model()
+    with pytest.raises(ValueError, match="target must be one of"):
+        TransformerPolicy(model, target="psychic")
+    world = _world(*FIXED)
+    sim = SimConfig(judge=JudgeConfig(timeout_frames=300))
+    errs = {}
+    for mode in TARGET_MODES:
+        pol = TransformerPolicy(model, seed=0, target=mode, threads=None)
+        seen: list[float] = []
+        act = pol.act
+
+        def spy(obs, lanes, act=act, pol=pol, seen=seen):
+            li = np.asarray(lanes, dtype=np.int64)
+            gt = obs.target_point[li][:, :2]
+            fed = np.where((pol.first[li] | (pol.target == "ground_truth"))[:, None], gt, pol.tracked[li])
+            seen.extend(np.hypot(*(fed - gt).T).tolist())
+            return act(obs, lanes)
+
+        pol.act = spy  # type: ignore[method-assign]
+        run_batch(world, pol, None, sim)
+        errs[mode] = np.array(seen)
+    assert errs["ground_truth"].max() == 0.0
+    # lag (<= 0.2 m at these speeds) + two truncations (< 0.45 m each way) of a 5.5 x 3.1 m mask
+    assert 0.0 < errs["oracle_segmentation"].max() < 1.3
+    assert errs["tracked"].max() > 0.0

@@ -1,0 +1,175 @@
+"""An inference-only copy of a raster ``ParkingModel``: the same function, rearranged for speed.
+
+``FastPredictor(model).predict(data)`` returns what ``model.predict(data)`` returns — the greedy
+tokens [BOS, a, s, r] and the segmentation logits — computed with rewrites that are exact in real
+arithmetic and differ only by float32 rounding (tested: identical tokens, logits within 1e-4):
+
+* every BatchNorm of the BEV encoder and of the segmentation head is folded into the convolution
+  before it (eval mode: ``y = (conv(x) - mean) * gamma / sqrt(var + eps) + beta``);
+* convolutions run on channels-last tensors (the layout the CPU kernels want; NCHW costs a
+  reorder before and after every convolution);
+* the segmentation head applies each 1 x 1 convolution *before* the bilinear 2x upsampling
+  instead of after it (both are linear per pixel and the bilinear weights sum to one, so they
+  commute; the convolution then runs on a quarter of the pixels), and skips the final resize when
+  the map already has the BEV's size (a same-size bilinear resize is the identity);
+* the Transformer encoder and decoder are batch-first copies with the same weights, which lets
+  PyTorch use its fused inference kernels and drops the transposes.
+
+The model itself is not modified; training and the released decoding loop keep using it.
+``python benchmarks/bench_policy.py`` measures both paths side by side.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from policy.model import ParkingModel, causal_mask
+from policy.resnet import BasicBlock, ResNetBevEncoder
+from policy.target import target_channel
+from policy.tokenizer import BOS, FRAME_TOKENS, PAD
+
+__all__ = ["FastPredictor"]
+
+_CL = torch.channels_last
+
+
+def _fold(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> nn.Conv2d:
+    """A convolution with bias computing ``bn(conv(x))`` in eval mode."""
+    assert bn.running_mean is not None and bn.running_var is not None
+    scale = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+    out = nn.Conv2d(conv.in_channels, conv.out_channels, conv.kernel_size, conv.stride,  # type: ignore[arg-type]
+                    conv.padding, conv.dilation, conv.groups, bias=True)  # type: ignore[arg-type]
+    bias = conv.bias.detach() if conv.bias is not None else torch.zeros_like(bn.running_mean)
+    with torch.no_grad():
+        out.weight.copy_(conv.weight.detach() * scale[:, None, None, None])
+        out.bias.copy_((bias - bn.running_mean) * scale + bn.bias.detach())  # type: ignore[union-attr]
+    return out
+
+
+class _Block(nn.Module):
+    def __init__(self, b: BasicBlock) -> None:
+        super().__init__()
+        self.conv1 = _fold(b.conv1, b.bn1)
+        self.conv2 = _fold(b.conv2, b.bn2)
+        self.down = (_fold(b.downsample[0], b.downsample[1])  # type: ignore[arg-type]
+                     if b.downsample is not None else None)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        identity = x if self.down is None else self.down(x)
+        return F.relu_(self.conv2(F.relu_(self.conv1(x))) + identity)
+
+
+class _Encoder(nn.Module):
+    """``ResNetBevEncoder.forward`` with folded BatchNorm (layer4 is never called)."""
+
+    def __init__(self, enc: ResNetBevEncoder) -> None:
+        super().__init__()
+        self.resize_to = enc.resize_to
+        self.stem = _fold(enc.conv1, enc.bn1)
+        self.blocks = nn.Sequential(*[_Block(b) for layer in (enc.layer1, enc.layer2, enc.layer3)  # type: ignore[arg-type]
+                                      for b in layer])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = x.contiguous(memory_format=_CL)
+        if self.resize_to is not None:
+            x = F.interpolate(x, size=(self.resize_to, self.resize_to), mode="bilinear", align_corners=False)
+        x = F.max_pool2d(F.relu_(self.stem(x)), kernel_size=3, stride=2, padding=1)
+        return self.blocks(x)
+
+
+class _Segmentation(nn.Module):
+    def __init__(self, model: ParkingModel) -> None:
+        super().__init__()
+        sh = model.segmentation_head
+        self.side, self.out_px = sh.side, sh.out_px
+        self.c5 = copy.deepcopy(sh.c5_conv)
+        self.ups = nn.ModuleList([copy.deepcopy(c) for c in (sh.up_conv5, sh.up_conv4, sh.up_conv3)])
+        head = sh.segmentation_head
+        self.conv3 = _fold(head[0], head[1])  # type: ignore[arg-type]
+        self.conv1 = copy.deepcopy(head[3])
+
+    def forward(self, fuse: torch.Tensor) -> torch.Tensor:
+        b, _t, d = fuse.shape
+        x = fuse.transpose(1, 2).reshape(b, d, self.side, self.side).contiguous(memory_format=_CL)
+        x = F.relu_(self.c5(x))
+        for conv in self.ups:  # relu(conv(up(x))) == relu(up(conv(x))) for a 1 x 1 conv
+            x = F.relu_(F.interpolate(conv(x), scale_factor=2, mode="bilinear", align_corners=False))
+        if x.shape[-1] != self.out_px or x.shape[-2] != self.out_px:
+            x = F.interpolate(x, size=(self.out_px, self.out_px), mode="bilinear", align_corners=False)
+        return self.conv1(F.relu_(self.conv3(x)))
+
+
+def _batch_first(layer: nn.Module, n: int, decoder: bool) -> nn.Module:
+    """A batch-first ``nn.TransformerEncoder``/``Decoder`` with ``layer``'s stack's weights."""
+    first: Any = layer.layers[0]  # type: ignore[index]
+    d, heads = first.self_attn.embed_dim, first.self_attn.num_heads
+    ff = first.linear1.out_features
+    if decoder:
+        new: nn.Module = nn.TransformerDecoder(nn.TransformerDecoderLayer(d, heads, ff, 0.0, batch_first=True), n)
+    else:
+        new = nn.TransformerEncoder(nn.TransformerEncoderLayer(d, heads, ff, 0.0, batch_first=True), n,
+                                    enable_nested_tensor=False)
+    new.load_state_dict(layer.state_dict(), strict=True)
+    return new.eval()
+
+
+class FastPredictor(nn.Module):
+    """``predict`` of a raster ``ParkingModel`` (eval mode), faster and to float32 rounding the same."""
+
+    def __init__(self, model: ParkingModel) -> None:
+        super().__init__()
+        if model.cfg.input != "raster":
+            raise ValueError("FastPredictor handles the raster (bev_small) configuration")
+        self.cfg = cfg = model.cfg
+        model = model.eval()
+        self.encoder = _Encoder(model.bev_encoder)
+        fusion = model.feature_fusion
+        self.pos_embed = fusion.pos_embed.detach().clone()
+        self.motion_encoder = copy.deepcopy(fusion.motion_encoder)
+        self.tf_encoder = _batch_first(fusion.tf_encoder, cfg.encoder_layers, decoder=False)
+        cp = model.control_predict
+        self.dec_pos = cp.pos_embed.detach().clone()
+        self.embedding = copy.deepcopy(cp.embedding)
+        self.tf_decoder = _batch_first(cp.tf_decoder, cfg.decoder_layers, decoder=True)
+        self.output = copy.deepcopy(cp.output)
+        self.segmentation = _Segmentation(model)
+        self.motion_mask = torch.tensor([1.0, 1.0, 1.0] if cfg.imu else [1.0, 0.0, 0.0])
+        self.eval()
+        for p in self.parameters():
+            p.requires_grad_(False)
+
+    def encode(self, data: dict[str, torch.Tensor]) -> torch.Tensor:
+        cfg = self.cfg
+        raster = data["raster"]
+        if raster.dim() == 3:
+            raster = raster[:, None]
+        tgt = target_channel(data["target_point"][:, :2], data.get("target_noise"), cfg.bev_size_px,
+                             cfg.bev_res_m, cfg.target_block_m, cfg.target_noise_px_m)
+        feat = self.encoder(torch.cat([raster.to(torch.float32), tgt], dim=1))
+        b = feat.shape[0]
+        tokens = feat.flatten(2).transpose(1, 2)  # (B, T, C)
+        motion = self.motion_encoder((data["ego_motion"] * self.motion_mask).reshape(b, 1, 3)).transpose(1, 2)
+        x = torch.cat([tokens, motion.expand(-1, -1, 2)], dim=2) + self.pos_embed
+        return self.tf_encoder(x)
+
+    @torch.no_grad()
+    def predict(self, data: dict[str, torch.Tensor], steps: int = FRAME_TOKENS
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Tokens (B, 1 + steps) and segmentation logits, as ``ParkingModel.predict``."""
+        fuse = self.encode(data)
+        b = fuse.shape[0]
+        seq = torch.full((b, 1), BOS, dtype=torch.long)
+        for _ in range(steps):
+            n = seq.shape[1]
+            x = self.embedding(seq) + self.dec_pos[:, :n]
+            pad = torch.zeros(seq.shape, dtype=x.dtype).masked_fill(seq == PAD, float("-inf"))
+            out = self.tf_decoder(x, fuse, tgt_mask=causal_mask(n), tgt_key_padding_mask=pad)
+            # softmax before argmax as the released loop: ties after rounding resolve the same way
+            nxt = self.output(out[:, -1]).softmax(dim=-1).argmax(dim=-1, keepdim=True)
+            seq = torch.cat([seq, nxt], dim=1)
+        return seq, self.segmentation(fuse)
