@@ -97,3 +97,29 @@ def test_a_tiny_training_run_reduces_the_loss(tiny_data: Path, tmp_path: Path) -
     # resume continues from the saved epoch (nothing left to do: the summary is unchanged)
     again = train(cfg, resume=True, progress=False)
     assert again["step"] == 40
+
+
+def test_train_only_moves_the_named_modules_and_nothing_else(tiny_data: Path, tmp_path: Path) -> None:
+    """--train-only segmentation_head: the segmentation head learns; every other tensor of the
+    state dict (weights and BatchNorm statistics) is bit-identical to the initial weights."""
+    from safetensors.torch import load_file, save_file
+
+    torch.manual_seed(1)
+    init = build_model("bev_small")
+    init_path = tmp_path / "init.safetensors"
+    save_file({k: v.contiguous() for k, v in init.state_dict().items()}, str(init_path))
+    cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "seg"), epochs=1, batch=16, lr=1e-3,
+                      max_steps_per_epoch=10, val_batches=1, init=str(init_path), hint_jitter_m=1.5,
+                      hint_jitter_p=1.0, train_only=("segmentation_head",))
+    train(cfg, progress=False)
+    before, after = load_file(str(init_path)), load_file(str(tmp_path / "seg" / "best.safetensors"))
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith("segmentation_head.") for k in moved)
+    assert "segmentation_head.up_conv3.weight" in moved
+
+
+def test_train_only_unknown_prefix_is_an_error(tiny_data: Path, tmp_path: Path) -> None:
+    cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "x"), epochs=1, max_steps_per_epoch=1,
+                      train_only=("no_such_module",))
+    with pytest.raises(ValueError, match="no parameters under"):
+        train(cfg, progress=False)
