@@ -6,8 +6,13 @@ training-split attempts (even slots, seeds not used before), while an :class:`Ex
 tracks its plan on the same observations and supplies the label of every decision. A sample is
 made for every decision with three more decisions after it, whatever the episode's outcome (the
 failing states are the point); its target input is the ground-truth point, as in the
-demonstrations. The new shards are written next to copies of the old ones, and the model is
-fine-tuned on all of them with the training recipe (policy.train) from the current weights.
+demonstrations, or, with ``hint="tracked"``, the point the policy itself fed the model at that
+decision (its tracked target, one decision late) wherever that lies within ``hint_max_m`` of the
+truth: the tracked target is a state of the policy too, and DAgger over it teaches the
+segmentation to pull a drifted hint back onto the true slot (docs/policy.md). Farther off, the
+hint may sit on a neighbouring slot, and the ground truth is kept. The new shards are written
+next to copies of the old ones, and the model is fine-tuned on all of them with the training
+recipe (policy.train) from the current weights.
 """
 
 from __future__ import annotations
@@ -42,13 +47,17 @@ class DaggerConfig:
     start_repeat: int = 3
     threads: int = 1
     expert: str = "staged"  # policy.data.make_expert: the labeller
+    hint: str = "ground_truth"  # or "tracked": the policy's own target hint (module docstring)
+    hint_max_m: float = 1.5  # "tracked": farther than this from the truth, the truth is kept
+    hint_jitter_p: float = 0.5
 
 
 class _Labelled:
     """Drive with the policy, record the expert's command on the same observation."""
 
-    def __init__(self, policy, expert) -> None:
+    def __init__(self, policy, expert, hint: str = "ground_truth", hint_max_m: float = 1.5) -> None:
         self.policy, self.expert = policy, expert
+        self.hint, self.hint_max_m = hint, hint_max_m
         self.rows: list[dict[str, np.ndarray]] = []
 
     def reset(self, world, lanes: np.ndarray) -> None:
@@ -57,10 +66,15 @@ class _Labelled:
 
     def act(self, obs, lanes: np.ndarray) -> np.ndarray:
         label = self.expert.act(obs, lanes)
+        target = np.array(obs.target_point[lanes], dtype=np.float64)
+        if self.hint == "tracked":
+            fed = self.policy.hint(obs, lanes)
+            near = np.hypot(*(fed - target[:, :2]).T) <= self.hint_max_m
+            target[:, :2] = np.where(near[:, None], fed, target[:, :2])
         cmd = self.policy.act(obs, lanes)
         self.rows.append({"lane": np.asarray(lanes).copy(), "x": obs.x[lanes], "y": obs.y[lanes],
                           "yaw": obs.yaw[lanes], "ego_motion": obs.ego_motion[lanes],
-                          "target_point": obs.target_point[lanes], "label": label.copy()})
+                          "target_point": target, "label": label.copy()})
         return cmd
 
 
@@ -130,7 +144,7 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         if len(plannable) < world.n:  # a start pose the expert cannot park from labels nothing
             attempts = [attempts[i] for i in plannable]
             world = BatchWorld.build(lot, attempts)
-        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert)
+        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert, cfg.hint, cfg.hint_max_m)
         res = run_batch(world, drv)
         tsr = float(np.mean(res.judge.outcome == Outcome.TARGET_SUCCESS))
         s = _samples(drv.rows)
@@ -150,7 +164,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         summary = train(TrainConfig(data=str(data_out), out=str(run_dir), epochs=cfg.epochs, batch=cfg.batch,
                                     val_batches=60, init=checkpoint, seed=cfg.seed + it,
                                     max_steps_per_epoch=cfg.max_steps_per_epoch, hint_jitter_m=cfg.hint_jitter_m,
-                                    start_repeat=cfg.start_repeat, threads=cfg.threads),
+                                    start_repeat=cfg.start_repeat, threads=cfg.threads,
+                                    hint_jitter_p=cfg.hint_jitter_p),
                         progress=progress)
         checkpoint = str(run_dir / "best.safetensors")
         history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),

@@ -99,10 +99,7 @@ class TransformerPolicy:
         raster = None
         if self.memo is None or fcfg.bev_noise:  # the raster faults draw first, as always
             raster = apply_raster_faults(self._render(obs, li, yaw), fcfg, rngs)
-        gt = obs.target_point[li][:, :2]
-        use_gt = self.first[li] | (self.target == "ground_truth")
-        point = np.where(use_gt[:, None], gt, self.tracked[li])
-        point = self._point_faults(obs, li, point, rngs)
+        point = self._point_faults(obs, li, self.hint(obs, li), rngs)
         noise = np.concatenate([draw_target_noise(r, 1) for r in rngs]) if li.size else np.zeros((0, 2), np.int64)
         self.last_infer_s = 0.0
         tokens, tracked, found = self._decide(obs, li, yaw, raster, point, noise)
@@ -119,6 +116,14 @@ class TransformerPolicy:
         for k in ("throttle", "brake", "steer", "reverse"):
             cmd[k] = sig[k]
         return cmd
+
+    def hint(self, obs, lanes: np.ndarray) -> np.ndarray:
+        """(B, 2) the target point the next decision of ``lanes`` feeds the model, before any
+        perception fault and the integer noise: the ground truth on a lane's first decision (and
+        always with ``target="ground_truth"``), else the point tracked at its previous decision."""
+        li = np.asarray(lanes, dtype=np.int64)
+        use_gt = self.first[li] | (self.target == "ground_truth")
+        return np.where(use_gt[:, None], obs.target_point[li][:, :2], self.tracked[li])
 
     def _render(self, obs, li: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         raster, _ = render_inputs(obs.world, obs.x[li], obs.y[li], yaw, li, size_px=self.cfg.bev_size_px,

@@ -98,9 +98,10 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     check_output_dir(args.out, "--out")  # before the evaluation, not after it
     check_shield(args.shield)
     factory = load_policy_factory(args.policy)
-    if args.checkpoint is not None or args.faults is not None or args.target is not None:
-        if args.policy != "transformer":
-            raise UsageError("--checkpoint, --faults and --target apply to --policy transformer only")
+    if args.policy != "transformer" and (args.checkpoint is not None or args.faults is not None
+                                         or args.target is not None):
+        raise UsageError("--checkpoint, --faults and --target apply to --policy transformer only")
+    if args.policy == "transformer":  # the policy's noise seed is --seed, whatever else is given
         if args.checkpoint is not None and not Path(args.checkpoint).is_file():
             raise UsageError(f"--checkpoint: no such file: {args.checkpoint}")
         if args.faults is not None:

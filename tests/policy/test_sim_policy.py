@@ -136,10 +136,8 @@ def test_target_modes_feed_different_points_and_unknown_is_an_error() -> None:
         act = pol.act
 
         def spy(obs, lanes, act=act, pol=pol, seen=seen):
-            li = np.asarray(lanes, dtype=np.int64)
-            gt = obs.target_point[li][:, :2]
-            fed = np.where((pol.first[li] | (pol.target == "ground_truth"))[:, None], gt, pol.tracked[li])
-            seen.extend(np.hypot(*(fed - gt).T).tolist())
+            gt = obs.target_point[np.asarray(lanes, dtype=np.int64)][:, :2]
+            seen.extend(np.hypot(*(pol.hint(obs, lanes) - gt).T).tolist())
             return act(obs, lanes)
 
         pol.act = spy  # type: ignore[method-assign]
@@ -149,3 +147,41 @@ def test_target_modes_feed_different_points_and_unknown_is_an_error() -> None:
     # lag (<= 0.2 m at these speeds) + two truncations (< 0.45 m each way) of a 5.5 x 3.1 m mask
     assert 0.0 < errs["oracle_segmentation"].max() < 1.3
     assert errs["tracked"].max() > 0.0
+
+
+def test_dagger_tracked_hint_stores_the_policys_point_within_reach() -> None:
+    """hint="tracked": a sample's target input is the point the policy fed the model where that
+    lies within hint_max_m of the truth, the truth farther off; the label is the expert's."""
+    from types import SimpleNamespace
+
+    from policy.dagger import _Labelled
+    from sim.vehicle import new_commands
+
+    class Fixed:
+        def __init__(self, pts: np.ndarray) -> None:
+            self.pts = pts
+
+        def hint(self, obs, lanes):
+            return self.pts[np.asarray(lanes)]
+
+        def act(self, obs, lanes):
+            return new_commands(len(lanes))
+
+    class Expert:
+        def act(self, obs, lanes):
+            c = new_commands(len(lanes))
+            c["steer"] = 0.3
+            return c
+
+    truth = np.array([[5.0, 1.0, 90.0], [5.0, 1.0, 90.0], [-2.0, 4.0, 0.0]])
+    fed = np.array([[5.6, 0.5], [9.0, 1.0], [-2.0, 4.0]])  # 0.78 m, 4 m and 0 m off
+    obs = SimpleNamespace(target_point=truth, x=np.zeros(3), y=np.zeros(3), yaw=np.zeros(3),
+                          ego_motion=np.zeros((3, 3), np.float32))
+    lanes = np.arange(3)
+    for mode, want in (("tracked", [[5.6, 0.5], [5.0, 1.0], [-2.0, 4.0]]), ("ground_truth", truth[:, :2])):
+        drv = _Labelled(Fixed(fed), Expert(), mode, 1.5)
+        drv.act(obs, lanes)
+        row = drv.rows[0]
+        np.testing.assert_allclose(row["target_point"][:, :2], want)
+        np.testing.assert_allclose(row["target_point"][:, 2], truth[:, 2])
+        np.testing.assert_allclose(row["label"]["steer"], 0.3)
