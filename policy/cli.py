@@ -111,10 +111,11 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
     for opt, value in (("--epochs", args.epochs), ("--batch", args.batch)):
         at_least(opt, value, 1)
     at_least("--seed", args.seed, 0)
+    positive("--lr", args.lr)
     cfg = DaggerConfig(data=args.data, checkpoint=args.checkpoint, out=str(_out_dir(args.out)),
                        rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed,
                        attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
-                       threads=args.threads, expert=args.expert, hint=args.hint)
+                       threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr)
     if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
                                                                          and args.max_steps < 1):
         raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
@@ -209,6 +210,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--max-steps", type=int, default=None, help="cap the fine-tuning steps per epoch")
     d.add_argument("--threads", type=int, default=1, help="torch CPU threads")
     d.add_argument("--expert", default="staged", choices=["staged", "plan"], help="the labelling expert")
+    d.add_argument("--lr", type=float, default=7.5e-5, help="fine-tuning learning rate (the paper's)")
     d.add_argument("--hint", default="ground_truth", choices=["ground_truth", "tracked"],
                    help="target hint stored with the policy's states: the truth, or the point the policy "
                         "itself tracked (within 1.5 m of the truth)")

@@ -50,6 +50,7 @@ class DaggerConfig:
     hint: str = "ground_truth"  # or "tracked": the policy's own target hint (module docstring)
     hint_max_m: float = 1.5  # "tracked": farther than this from the truth, the truth is kept
     hint_jitter_p: float = 0.5
+    lr: float = 7.5e-5  # the fine-tune's Adam learning rate (the paper's by default)
 
 
 class _Labelled:
@@ -165,7 +166,7 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                                     val_batches=60, init=checkpoint, seed=cfg.seed + it,
                                     max_steps_per_epoch=cfg.max_steps_per_epoch, hint_jitter_m=cfg.hint_jitter_m,
                                     start_repeat=cfg.start_repeat, threads=cfg.threads,
-                                    hint_jitter_p=cfg.hint_jitter_p),
+                                    hint_jitter_p=cfg.hint_jitter_p, lr=cfg.lr),
                         progress=progress)
         checkpoint = str(run_dir / "best.safetensors")
         history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
