@@ -125,7 +125,7 @@ def build_summary(res: StudyResult, argv: Sequence[str] | None = None) -> dict[s
             cfg = doc["configs"][name]
             doc["sweep"].append({"v_limit_kmh": v, "config": name, "TSR": cfg["rates"]["TSR"]["rate"],
                                  "TSR_lo": cfg["rates"]["TSR"]["lo"], "TSR_hi": cfg["rates"]["TSR"]["hi"],
-                                 "APT": _apt(cfg), "APT_pooled": cfg["avg"]["APT"] is None,
+                                 "APT": _apt(cfg), "APT_pooled": _undefined(cfg["avg"]["APT"]),
                                  "paper": PAPER.get(name)})
     return _num(doc)
 
@@ -146,14 +146,20 @@ def _pooled(records: list[Any]) -> dict[str, float | None]:
             "APT": float(np.mean([r.time_s for r in ts]))}
 
 
+def _undefined(v: Any) -> bool:
+    """None, or NaN (the reference's mean over per-slot means where a slot has no success)."""
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
 def _apt(c: dict[str, Any]) -> float | None:
-    """The reference's APT (`Avg` row), or the pooled mean where that is undefined."""
-    return c["avg"]["APT"] if c["avg"]["APT"] is not None else c["pooled"]["APT"]
+    """The reference's APT (`Avg` row), or the pooled mean where that is undefined (NaN in the
+    document being built, None once it is serialised)."""
+    return c["pooled"]["APT"] if _undefined(c["avg"]["APT"]) else c["avg"]["APT"]
 
 
 def _succ(c: dict[str, Any], key: str, nd: int) -> str:
     """A success mean for the headline: the reference's Avg, else the pooled mean marked *."""
-    if c["avg"][key] is not None:
+    if not _undefined(c["avg"][key]):
         return _fmt(c["avg"][key], nd)
     return "–" if c["pooled"][key] is None else f"{_fmt(c['pooled'][key], nd)}*"
 

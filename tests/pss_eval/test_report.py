@@ -27,3 +27,13 @@ def test_the_reference_avg_wins_and_the_pooled_mean_is_marked() -> None:
     assert _apt(defined) == 19.5 and _succ(defined, "APT", 2) == "19.50"
     assert _apt(undefined) == 21.0 and _succ(undefined, "APT", 2) == "21.00*"
     assert _succ({"avg": {"APT": None}, "pooled": {"APT": None}}, "APT", 2) == "–"
+
+
+def test_an_undefined_reference_mean_is_nan_while_the_summary_is_built() -> None:
+    """Inside build_summary the reference's Avg is NaN (None only once serialised): the sweep
+    entry and the Pareto figure must still get the pooled APT (they were empty for the
+    Transformer's study, where some slot has no target success)."""
+    nan_avg = {"avg": {"APT": math.nan}, "pooled": {"APT": 21.0}}
+    assert _apt(nan_avg) == 21.0
+    assert _succ(nan_avg, "APT", 2) == "21.00*"
+    assert _apt({"avg": {"APT": 19.5}, "pooled": {"APT": 21.0}}) == 19.5
