@@ -85,11 +85,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise UsageError("--train-only fine-tunes part of a trained model: give --init")
     if args.init is not None:
         check_input_file(args.init, "--init")
+    if args.distill_from is not None:
+        check_input_file(args.distill_from, "--distill-from")
     cfg = TrainConfig(data=args.data, out=str(_out_dir(args.out)), epochs=args.epochs, batch=args.batch,
                       lr=args.lr, seed=args.seed, threads=args.threads, val_batches=args.val_batches,
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
                       start_repeat=args.start_repeat, hint_jitter_p=args.hint_jitter_p,
-                      train_only=tuple(args.train_only) if args.train_only else None)
+                      train_only=tuple(args.train_only) if args.train_only else None,
+                      distill_from=args.distill_from)
     try:
         summary = train(cfg, resume=args.resume, progress=not args.quiet)
     except ValueError as exc:
@@ -192,6 +195,9 @@ def _parser() -> argparse.ArgumentParser:
                         "metres per axis")
     t.add_argument("--hint-jitter-p", type=float, default=0.5,
                    help="share of the training samples whose hint --hint-jitter moves")
+    t.add_argument("--distill-from", default=None, metavar="WEIGHTS",
+                   help="control loss = KL from these frozen weights' control (learning without forgetting) "
+                        "instead of the expert's tokens; the segmentation loss is unchanged")
     t.add_argument("--train-only", nargs="+", default=None, metavar="PREFIX",
                    help="optimise only the parameters under these module prefixes, e.g. segmentation_head "
                         "(the rest frozen, BatchNorm statistics included); needs --init")

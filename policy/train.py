@@ -62,6 +62,11 @@ class TrainConfig:
     # tracking-only fine-tune that leaves every control output unchanged for a given input); the
     # rest are frozen and kept in eval mode (no BatchNorm statistic moves). None: all parameters.
     train_only: tuple[str, ...] | None = None
+    # learning without forgetting (Li & Hoiem 2016): the control loss is the KL divergence from a
+    # frozen teacher's control distribution (these weights, on the same teacher-forced batch and
+    # the same hints) instead of the CE against the expert's tokens, so the control stays the
+    # teacher's while the segmentation CE moves the shared encoder. None: the expert's tokens.
+    distill_from: str | None = None
 
 
 def batch_tensors(ds: Dataset, idx: np.ndarray, noise_rng: np.random.Generator | None) -> dict[str, torch.Tensor]:
@@ -81,12 +86,21 @@ def batch_tensors(ds: Dataset, idx: np.ndarray, noise_rng: np.random.Generator |
     return out
 
 
-def losses(model: ParkingModel, batch: dict[str, torch.Tensor], *, validation: bool = False) -> dict[str, torch.Tensor]:
+def losses(model: ParkingModel, batch: dict[str, torch.Tensor], *, validation: bool = False,
+           teacher_control: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """Training losses; with ``teacher_control`` (B, 14, 204) logits the control term is the
+    KL divergence from the teacher's distribution over the non-PAD positions."""
     out = model(batch)
     cfg = model.cfg
     logits = out["control"]  # (B, 14, 204)
     gt = batch["gt_control"][:, 1:]
-    control = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), gt.reshape(-1), ignore_index=PAD)
+    if teacher_control is None:
+        control = F.cross_entropy(logits.reshape(-1, logits.shape[-1]), gt.reshape(-1), ignore_index=PAD)
+    else:
+        keep = (gt != PAD).reshape(-1)
+        log_p = logits.log_softmax(-1).reshape(-1, logits.shape[-1])[keep]
+        log_q = teacher_control.log_softmax(-1).reshape(-1, logits.shape[-1])[keep]
+        control = F.kl_div(log_p, log_q, log_target=True, reduction="batchmean")
     weights = torch.tensor(cfg.seg_weights, dtype=torch.float32)
     # per-pixel mean with unnormalised class weights, as the reference (not the weighted mean)
     seg = F.cross_entropy(out["segmentation"], batch["label"], weight=weights, ignore_index=255,
@@ -213,6 +227,15 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         from safetensors.torch import load_file
 
         model.load_state_dict(load_file(cfg.init), strict=True)
+    teacher: ParkingModel | None = None
+    if cfg.distill_from is not None:
+        from safetensors.torch import load_file as _load
+
+        teacher = ParkingModel(mcfg)
+        teacher.load_state_dict(_load(cfg.distill_from), strict=True)
+        teacher.eval()
+        for p in teacher.parameters():
+            p.requires_grad_(False)
     params = _trainable(model, cfg.train_only)
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
@@ -243,7 +266,11 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 off = torch.from_numpy(rng.uniform(-cfg.hint_jitter_m, cfg.hint_jitter_m, (len(idx), 2))).float()
                 batch["target_point"] = batch["target_point"].clone()
                 batch["target_point"][:, :2] += off * move[:, None]
-            res = losses(model, batch)
+            t_logits = None
+            if teacher is not None:
+                with torch.no_grad():
+                    t_logits = teacher(batch)["control"]
+            res = losses(model, batch, teacher_control=t_logits)
             opt.zero_grad(set_to_none=True)
             res["loss"].backward()
             opt.step()

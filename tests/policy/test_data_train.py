@@ -123,3 +123,40 @@ def test_train_only_unknown_prefix_is_an_error(tiny_data: Path, tmp_path: Path) 
                       train_only=("no_such_module",))
     with pytest.raises(ValueError, match="no parameters under"):
         train(cfg, progress=False)
+
+
+def test_distillation_control_loss_is_zero_against_itself_and_positive_against_another(tiny_data: Path) -> None:
+    ds = load_split(tiny_data, "train")
+    batch = batch_tensors(ds, np.arange(16), np.random.default_rng(0))
+    torch.manual_seed(0)
+    student = build_model("bev_small").eval()
+    torch.manual_seed(1)
+    other = build_model("bev_small").eval()
+    with torch.no_grad():
+        own = student(batch)["control"]
+        assert float(losses(student, batch, teacher_control=own)["control"]) == pytest.approx(0.0, abs=1e-5)
+        assert float(losses(student, batch, teacher_control=other(batch)["control"])["control"]) > 0.01
+        # the segmentation term is the same as without a teacher
+        assert float(losses(student, batch, teacher_control=own)["seg"]) == pytest.approx(
+            float(losses(student, batch)["seg"]))
+
+
+def test_training_with_a_teacher_runs_and_keeps_the_control_near_it(tiny_data: Path, tmp_path: Path) -> None:
+    from safetensors.torch import load_file, save_file
+
+    torch.manual_seed(2)
+    init = build_model("bev_small")
+    path = tmp_path / "teacher.safetensors"
+    save_file({k: v.contiguous() for k, v in init.state_dict().items()}, str(path))
+    first = {}
+    for name, teacher in (("lwf", str(path)), ("ce", None)):
+        cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / name), epochs=1, batch=16, lr=1e-3,
+                          max_steps_per_epoch=10, val_batches=1, init=str(path), distill_from=teacher)
+        train(cfg, progress=False)
+        log = [json.loads(line) for line in (tmp_path / name / "log.jsonl").read_text().splitlines()]
+        first[name] = next(r for r in log if r["kind"] == "train")["control"]
+    # it starts at the teacher: the KL (only dropout and 10 steps apart) is a small fraction of the
+    # expert-token CE of the same untrained weights
+    assert first["lwf"] < 0.1 * first["ce"], first
+    after = load_file(str(tmp_path / "lwf" / "best.safetensors"))
+    assert any(not torch.equal(after[k], init.state_dict()[k]) for k in after)
