@@ -75,7 +75,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     for opt, value in (("--epochs", args.epochs), ("--batch", args.batch), ("--threads", args.threads),
                        ("--val-batches", args.val_batches), ("--max-steps", args.max_steps)):
         at_least(opt, value, 1)
-    for opt, value in (("--seed", args.seed), ("--start-repeat", args.start_repeat)):
+    for opt, value in (("--seed", args.seed), ("--start-repeat", args.start_repeat),
+                       ("--dagger-repeat", args.dagger_repeat)):
         at_least(opt, value, 0)
     positive("--lr", args.lr)
     at_least("--hint-jitter", args.hint_jitter, 0.0)
@@ -91,6 +92,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       lr=args.lr, seed=args.seed, threads=args.threads, val_batches=args.val_batches,
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
                       start_repeat=args.start_repeat, hint_jitter_p=args.hint_jitter_p,
+                      dagger_repeat=args.dagger_repeat,
                       train_only=tuple(args.train_only) if args.train_only else None,
                       distill_from=args.distill_from)
     try:
@@ -114,11 +116,13 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
     for opt, value in (("--epochs", args.epochs), ("--batch", args.batch)):
         at_least(opt, value, 1)
     at_least("--seed", args.seed, 0)
+    at_least("--dagger-repeat", args.dagger_repeat, 0)
     positive("--lr", args.lr)
     cfg = DaggerConfig(data=args.data, checkpoint=args.checkpoint, out=str(_out_dir(args.out)),
                        rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed,
                        attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
-                       threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr)
+                       threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr,
+                       dagger_repeat=args.dagger_repeat)
     if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
                                                                          and args.max_steps < 1):
         raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
@@ -201,6 +205,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--train-only", nargs="+", default=None, metavar="PREFIX",
                    help="optimise only the parameters under these module prefixes, e.g. segmentation_head "
                         "(the rest frozen, BatchNorm statistics included); needs --init")
+    t.add_argument("--dagger-repeat", type=int, default=0,
+                   help="extra passes per epoch over the DAgger shards (the policy's own states)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=_cmd_train)
     d = sub.add_parser("dagger", help="aggregate expert labels on the policy's own states, fine-tune",
@@ -220,6 +226,8 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--hint", default="ground_truth", choices=["ground_truth", "tracked"],
                    help="target hint stored with the policy's states: the truth, or the point the policy "
                         "itself tracked (within 1.5 m of the truth)")
+    d.add_argument("--dagger-repeat", type=int, default=0,
+                   help="extra passes per epoch over the DAgger shards (the policy's own states)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     s = sub.add_parser("ship", help="copy a trained checkpoint into the package", formatter_class=fmt)

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from policy.bev_input import render_inputs
+from policy.data import DAGGER_EPISODE_BASE
 from policy.tokenizer import FUTURE_FRAMES, target_sequence
 
 __all__ = ["DaggerConfig", "dagger"]
@@ -51,6 +52,7 @@ class DaggerConfig:
     hint_max_m: float = 1.5  # "tracked": farther than this from the truth, the truth is kept
     hint_jitter_p: float = 0.5
     lr: float = 7.5e-5  # the fine-tune's Adam learning rate (the paper's by default)
+    dagger_repeat: int = 0  # extra passes per epoch over the DAgger shards (policy.train.TrainConfig)
 
 
 class _Labelled:
@@ -156,7 +158,7 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         np.savez_compressed(path, raster=np.packbits(raster, axis=-1), label=label, ego_motion=s["ego_motion"],
                             target_point=s["target_point"],
                             gt_control=target_sequence(fut[..., 0], fut[..., 1], fut[..., 2], fut[..., 3] > 0.5),
-                            future=fut, episode=s["lane"] + 200000 + 1000 * it)
+                            future=fut, episode=s["lane"] + DAGGER_EPISODE_BASE + 1000 * it)
         manifest["shards"].append({"split": "train", "file": path.name, "samples": int(fut.shape[0]),
                                    "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})
         manifest["samples"]["train"] = int(manifest["samples"]["train"]) + int(fut.shape[0])
@@ -166,7 +168,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                                     val_batches=60, init=checkpoint, seed=cfg.seed + it,
                                     max_steps_per_epoch=cfg.max_steps_per_epoch, hint_jitter_m=cfg.hint_jitter_m,
                                     start_repeat=cfg.start_repeat, threads=cfg.threads,
-                                    hint_jitter_p=cfg.hint_jitter_p, lr=cfg.lr),
+                                    hint_jitter_p=cfg.hint_jitter_p, lr=cfg.lr,
+                                    dagger_repeat=cfg.dagger_repeat),
                         progress=progress)
         checkpoint = str(run_dir / "best.safetensors")
         history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),

@@ -35,9 +35,11 @@ from policy.bev_input import render_inputs
 from policy.config import CONFIGS, ModelConfig
 from policy.tokenizer import FUTURE_FRAMES, target_sequence
 
-__all__ = ["DataConfig", "Dataset", "generate", "load_split", "make_expert"]
+__all__ = ["DAGGER_EPISODE_BASE", "DataConfig", "Dataset", "generate", "load_split", "make_expert"]
 
 SAVE_RADIUS_M = 0.5
+# episode ids of samples on the policy's own states (policy.dagger) start here; demonstrations are below
+DAGGER_EPISODE_BASE = 200_000
 SAVE_FRAMES = 60  # more than this many consecutive 30 Hz frames
 REFERENCE_SAVE_ROT_DEG = 0.5
 

@@ -221,7 +221,14 @@ def load_model(path: str | Path | None = None) -> ParkingModel:
 
 
 def make_policy(faults: str | None = None, seed: int = 0, checkpoint: str | Path | None = None,
-                target: str = "tracked", memo: bool = False, fast: bool = True) -> TransformerPolicy:
-    """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` (with ``memo=True``) call."""
+                target: str = "tracked", memo: bool | DecisionMemo = False, fast: bool = True) -> TransformerPolicy:
+    """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` (with ``memo``) call.
+
+    ``memo``: True for a memo of this policy's own, or a :class:`DecisionMemo` to share. Its
+    values are a function of its keys for one set of weights and one ``target`` mode whatever
+    the perception faults and the seed (the fault and noise draws are in the key, the
+    ``mask_loss_edge`` fault acts on the looked-up value), so policies with the same checkpoint
+    and target mode may share one."""
+    shared = memo if isinstance(memo, DecisionMemo) else (DecisionMemo() if memo else None)
     return TransformerPolicy(load_model(checkpoint), faults=fault_config(faults), seed=seed, target=target,
-                             memo=DecisionMemo() if memo else None, fast=fast)
+                             memo=shared, fast=fast)

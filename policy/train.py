@@ -27,7 +27,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from policy.config import CONFIGS
-from policy.data import Dataset, load_split
+from policy.data import DAGGER_EPISODE_BASE, Dataset, load_split
 from policy.model import ParkingModel
 from policy.tokenizer import PAD
 
@@ -58,6 +58,9 @@ class TrainConfig:
     # each episode's first start_samples samples are seen start_repeat extra times per epoch
     start_repeat: int = 0
     start_samples: int = 5
+    # DAgger shards (episode ids >= DAGGER_EPISODE_BASE, policy.dagger) are seen dagger_repeat extra
+    # times per epoch: the policy's own states outweigh the demonstrations they were collected beside
+    dagger_repeat: int = 0
     # train only the parameters under these module prefixes (e.g. ("segmentation_head",): a
     # tracking-only fine-tune that leaves every control output unchanged for a given input); the
     # rest are frozen and kept in eval mode (no BatchNorm statistic moves). None: all parameters.
@@ -123,13 +126,15 @@ def losses(model: ParkingModel, batch: dict[str, torch.Tensor], *, validation: b
 
 def _epoch_indices(ds: Dataset, cfg: TrainConfig) -> np.ndarray:
     idx = np.arange(len(ds))
-    if cfg.start_repeat <= 0:
-        return idx
-    new_ep = np.r_[True, ds.episode[1:] != ds.episode[:-1]]
-    start = np.nonzero(new_ep)[0]
-    pos = idx - start[np.searchsorted(start, idx, side="right") - 1]  # position within the episode
-    early = idx[pos < cfg.start_samples]
-    return np.concatenate([idx, np.tile(early, cfg.start_repeat)])
+    parts = [idx]
+    if cfg.dagger_repeat > 0:
+        parts += [idx[ds.episode >= DAGGER_EPISODE_BASE]] * cfg.dagger_repeat
+    if cfg.start_repeat > 0:
+        new_ep = np.r_[True, ds.episode[1:] != ds.episode[:-1]]
+        start = np.nonzero(new_ep)[0]
+        pos = idx - start[np.searchsorted(start, idx, side="right") - 1]  # position within the episode
+        parts += [idx[pos < cfg.start_samples]] * cfg.start_repeat
+    return np.concatenate(parts)
 
 
 def _trainable(model: ParkingModel, prefixes: tuple[str, ...] | None) -> list[torch.nn.Parameter]:

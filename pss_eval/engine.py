@@ -6,10 +6,12 @@ state the previous attempt ended in (reference 6.2), so the attempts form a chai
 sequence (`exec_mode="sequential"`, as `sim.evaluate` does), each attempt is a one-lane batch.
 The default, `exec_mode="speculative"`, computes the same chain with lanes:
 
-1. every attempt whose start state is not known yet is guessed (`_guess`: its predecessor's
-   guessed start, with the variables the predecessor's latest run changed taken from that
-   run's final state); all guessed attempts run as lanes of one batch, each shield lane
-   restored to its guessed start state;
+1. every attempt whose start state is not known yet is guessed (`_Carry.guess`: its
+   predecessor's guessed start, with the variables that the predecessor's closest earlier run
+   changed taken from that run's final state, and a carried variable that does not hold over an
+   attempt - a stop or recovery latch, cleared during its hold - replaced as that run replaced
+   it); all guessed attempts run as lanes of one batch, each shield lane restored to its guessed
+   start state;
 2. each lane's final shield state is taken after its last decision (`BatchShield.snapshot`);
 3. a forward sweep accepts attempt i when its start equals attempt i-1's accepted final state
    (attempt 0 starts from the unit's given state); every attempt after the first mismatch is
@@ -124,13 +126,14 @@ class UnitResult:
 _POLICIES: dict[tuple[str, str | None, int, str | None], BatchPolicy] = {}
 _LOTS: dict[tuple[bool, bool], LotMap] = {}
 _SPECS: dict[ShieldSpec, Any] = {}
+_MEMOS: dict[tuple[str, str | None], Any] = {}
 
 
 def build_policy(name: str, faults: str | None, seed: int, checkpoint: str | None = None,
-                 memo: bool = True) -> BatchPolicy:
+                 memo: Any = True) -> BatchPolicy:
     """`sim.cli.load_policy_factory(name)` called with the `faults`, `seed` and `checkpoint`
     it accepts (faults or a checkpoint it does not accept are an error), and `memo` where it
-    takes one (the transformer: `policy.decision_memo`, reused by every unit of this process)."""
+    takes one (the transformer: True, or a `policy.decision_memo.DecisionMemo` to share)."""
     from sim.cli import load_policy_factory
 
     factory = load_policy_factory(name)
@@ -161,8 +164,23 @@ def _parameters(factory: Callable[..., Any]) -> set[str]:
 def _cached_policy(task: UnitTask) -> BatchPolicy:
     key = (task.policy, task.faults, task.seed, task.checkpoint)
     if key not in _POLICIES:
-        _POLICIES[key] = build_policy(task.policy, task.faults, task.seed, task.checkpoint)
+        _POLICIES[key] = build_policy(task.policy, task.faults, task.seed, task.checkpoint,
+                                      memo=_shared_memo(task.policy, task.checkpoint))
     return _POLICIES[key]
+
+
+def _shared_memo(policy: str, checkpoint: str | None) -> Any:
+    """One decision memo per policy and checkpoint in this process, shared by its fault and seed
+    variants (`policy.sim_policy.make_policy`: the memo's values depend on the weights only);
+    True (a memo of the policy's own) for a policy that is not the package's transformer."""
+    if policy != "transformer":
+        return True
+    key = (policy, checkpoint)
+    if key not in _MEMOS:
+        from policy.decision_memo import DecisionMemo
+
+        _MEMOS[key] = DecisionMemo()
+    return _MEMOS[key]
 
 
 def _cached_lot(task: UnitTask) -> LotMap:
@@ -253,7 +271,10 @@ class _Unit:
             self.modes: tuple[str, ...] = probe.modes
             self.variables: tuple[str, ...] = probe.variables
             self.initial: StateKey | None = _key(probe.snapshot(), self.variables, 0)
+            kinds = {v.name: v.kind for v in self.spec.variables}
+            self.holds_prior: tuple[bool, ...] = tuple(kinds.get(v) == "value" for v in self.variables)
         else:
+            self.holds_prior = ()
             self.modes, self.variables, self.initial = ("z1",), (), None
         self.lanes_run = 0
 
@@ -334,9 +355,12 @@ class _Unit:
     def _speculate(self, first: StateKey | None, cache: dict[RunKey, AttemptResult]
                    ) -> tuple[list[AttemptResult], int]:
         n = len(self.task.attempts)
-        latest: dict[int, AttemptResult] = {}
-        for (i, _s), r in cache.items():
-            latest.setdefault(i, r)
+        runs: dict[int, list[AttemptResult]] = {}
+        for r in cache.values():
+            runs.setdefault(r.index, []).append(r)
+        carry = _Carry(self.holds_prior, self.initial)
+        for r in cache.values():
+            carry.observe(r)
         passes = 0
         while True:
             todo: list[int] = []
@@ -353,25 +377,78 @@ class _Unit:
                 todo.append(i)
                 starts.append(start)
                 exact = False
-                start = _guess(latest.get(i), start)  # the guess for the next attempt
+                start = carry.guess(runs.get(i, []), start)  # the guess for the next attempt
             if not todo:
                 return chain, passes
             passes += 1
             self._pass(len(todo))
             for r in self.run_lanes(todo, starts):
                 cache[(r.index, r.start)] = r
-                latest[r.index] = r
+                runs.setdefault(r.index, []).append(r)
+                carry.observe(r)
 
 
-def _guess(prev: AttemptResult | None, start: StateKey | None) -> StateKey | None:
-    """The guessed final state of an attempt about to run from `start`, from its latest run
-    (`prev`, from another start): each variable that run changed takes the value it ended
-    with, each it left alone keeps `start`'s value. An attempt that never sets a latch passes
-    the carried one on; one that sets it sets it from any start. Without a previous run the
-    state is guessed to pass through unchanged. Only a guess: acceptance is exact (step 3)."""
+#: runs against a variable's prior needed before `_Carry` follows them
+MIN_EVIDENCE = 3
+
+
+class _Carry:
+    """How each shield variable behaves when an attempt starts with it away from the value
+    its earlier runs started from: kept to the end (``holds``: a value latch such as the
+    recovery steer, passed on by an attempt that never sets it) or replaced during the attempt
+    (a stop latch and its counter, cleared after the hold). Learnt from the unit's own runs:
+    every run that started with a variable away from the spec's initial value and ended with it
+    unchanged counts for "holds", one that ended with another value against. The prior is the
+    variable's declared kind (``value`` holds; ``flag`` and ``counter`` are replaced), overruled
+    only by a clear majority of runs (`holds`). Only a guess: acceptance stays exact."""
+
+    def __init__(self, holds_prior: tuple[bool, ...], initial: StateKey | None) -> None:
+        self.prior, self.initial = holds_prior, initial
+        self.held = [0] * len(holds_prior)
+        self.replaced = [0] * len(holds_prior)
+
+    def observe(self, r: AttemptResult) -> None:
+        if r.start is None or r.final is None or self.initial is None:
+            return
+        for j, (s0, f, i0) in enumerate(zip(r.start, r.final, self.initial, strict=True)):
+            if s0 != i0:
+                if f == s0:
+                    self.held[j] += 1
+                else:
+                    self.replaced[j] += 1
+
+    def holds(self, j: int) -> bool:
+        # a wrong "holds" misleads every later guess of the chain, a wrong "replaced" one attempt:
+        # the prior gives way only to a clear majority of at least MIN_EVIDENCE runs
+        h, r = self.held[j], self.replaced[j]
+        if self.prior[j]:
+            return not (r >= MIN_EVIDENCE and r > h)
+        return h >= MIN_EVIDENCE and h > 2 * r
+
+    def guess(self, prevs: list[AttemptResult], start: StateKey | None) -> StateKey | None:
+        """The guessed final state of an attempt about to run from `start`, from its runs from
+        other starts (`prevs`; the one whose start agrees with `start` in most variables)."""
+        if not prevs:
+            return start  # no run yet: the state is guessed to pass through unchanged
+        if start is None:
+            return prevs[-1].final
+        prev = max(prevs, key=lambda r: sum(a == b for a, b in zip(r.start or (), start, strict=False)))
+        return _guess(prev, start, tuple(self.holds(j) for j in range(len(start))))
+
+
+def _guess(prev: AttemptResult | None, start: StateKey | None,
+           holds: tuple[bool, ...] | None = None) -> StateKey | None:
+    """The guessed final state of an attempt about to run from `start`, from one run (`prev`,
+    from another start): each variable that run changed takes the value it ended with (the
+    attempt sets it from any start); each it left alone keeps `start`'s value where that
+    variable `holds` (default: all), else the run's final value (the attempt would have
+    replaced the carried one too). Only a guess: acceptance is exact (step 3)."""
     if prev is None or start is None or prev.start is None or prev.final is None:
         return start if prev is None else prev.final
-    return tuple(f if f != s0 else s for f, s0, s in zip(prev.final, prev.start, start, strict=True))
+    if holds is None:
+        holds = (True,) * len(start)
+    return tuple(f if (f != s0 or (s != s0 and not h)) else s
+                 for f, s0, s, h in zip(prev.final, prev.start, start, holds, strict=True))
 
 
 def run_unit(task: UnitTask, progress: Progress | None = None) -> UnitResult:

@@ -160,3 +160,29 @@ def test_training_with_a_teacher_runs_and_keeps_the_control_near_it(tiny_data: P
     assert first["lwf"] < 0.1 * first["ce"], first
     after = load_file(str(tmp_path / "lwf" / "best.safetensors"))
     assert any(not torch.equal(after[k], init.state_dict()[k]) for k in after)
+
+
+def _episodes(ids: list[int]):
+    from policy.data import Dataset
+
+    n = len(ids)
+    z = np.zeros
+    return Dataset(raster=z((n, 2, 1, 1), np.uint8), label=z((n, 1, 1), np.uint8), ego_motion=z((n, 3), np.float32),
+                   target_point=z((n, 3), np.float32), gt_control=z((n, 15), np.int64),
+                   future=z((n, 4, 4), np.float32), episode=np.asarray(ids, np.int64))
+
+
+def test_epoch_indices_repeat_the_dagger_shards_and_the_standing_starts() -> None:
+    from policy.data import DAGGER_EPISODE_BASE
+    from policy.train import _epoch_indices
+
+    ds = _episodes([1, 1, 1, 2, 2, DAGGER_EPISODE_BASE, DAGGER_EPISODE_BASE, DAGGER_EPISODE_BASE + 1])
+    base = _epoch_indices(ds, TrainConfig())
+    assert base.tolist() == list(range(8))
+    dag = np.bincount(_epoch_indices(ds, TrainConfig(dagger_repeat=2)), minlength=8)
+    assert dag.tolist() == [1, 1, 1, 1, 1, 3, 3, 3]  # the policy's own states three times
+    start = np.bincount(_epoch_indices(ds, TrainConfig(start_repeat=1, start_samples=1)), minlength=8)
+    assert start.tolist() == [2, 1, 1, 2, 1, 2, 1, 2]  # each episode's first sample twice
+    both = np.bincount(_epoch_indices(ds, TrainConfig(dagger_repeat=1, start_repeat=1, start_samples=1)),
+                       minlength=8)
+    assert both.tolist() == [2, 1, 1, 2, 1, 3, 2, 3]

@@ -85,6 +85,29 @@ def test_raster_faults_key_on_the_faulted_raster(world, model) -> None:
     assert clean.hits - before < int(clean.misses)
 
 
+@pytest.mark.parametrize("faults", ["mask_loss_edge", "target_drift", "phantom_target", "bev_noise"])
+def test_a_memo_shared_with_the_fault_free_policy_changes_no_faulted_decision(world, model, faults) -> None:
+    """pss-eval shares one memo between a checkpoint's fault variants (pss_eval.engine): the
+    values are a function of the keys whatever the fault, so a faulted run reading entries the
+    fault-free run wrote decides exactly as one with a memo of its own."""
+    shared = DecisionMemo()
+    _run(world, model, shared)
+    before = shared.hits
+    faulted = _run(world, model, shared, faults=faults)
+    _same(_run(world, model, None, faults=faults), faulted)
+    if faults == "mask_loss_edge":  # acts on the tracked value only: the whole input is shared
+        assert shared.hits - before > 0
+
+
+def test_the_study_engine_shares_one_memo_per_checkpoint() -> None:
+    from pss_eval.engine import _shared_memo
+
+    a = _shared_memo("transformer", None)
+    assert isinstance(a, DecisionMemo) and _shared_memo("transformer", None) is a
+    assert _shared_memo("transformer", "other.safetensors") is not a
+    assert _shared_memo("expert", None) is True  # another factory: a memo of its own, if any
+
+
 def test_keys_are_exact_bytes_and_the_memo_is_bounded(world) -> None:
     wk = [world_digest(world, i) for i in range(world.n)]
     # the lanes are two start poses of one slot in one round: one static world

@@ -102,3 +102,48 @@ def test_guess_keeps_what_an_attempt_changed_and_passes_on_the_rest():
     # guess (the predecessor's final from the initial state) needs 2
     same = AttemptResult(0, (0, 0.0), (0, 0.0), None, None)  # type: ignore[arg-type]
     assert _guess(same, (0, 0.7)) == (0, 0.7)
+
+
+def test_guess_replaces_a_carried_flag_where_the_variable_does_not_hold():
+    """A stop latch carried into an attempt is cleared during the hold: with `holds` False for
+    it, the guess takes the earlier run's final value instead of passing the carried one on."""
+    from pss_eval.engine import _guess
+
+    prev = AttemptResult(0, (0, False), (0, False), None, None)  # type: ignore[arg-type]
+    assert _guess(prev, (0, True)) == (0, True)  # default: everything holds (passed through)
+    assert _guess(prev, (0, True), (True, False)) == (0, False)
+    assert _guess(prev, (0, True), (True, True)) == (0, True)
+
+
+def test_carry_prior_is_the_declared_kind_and_runs_overrule_it():
+    from pss_eval.engine import MIN_EVIDENCE, _Carry
+
+    initial = (0.0, False)
+    carry = _Carry((True, False), initial)  # a value latch, a flag
+    assert (carry.holds(0), carry.holds(1)) == (True, False)
+    prev = AttemptResult(0, (0.0, False), (0.0, False), None, None)  # type: ignore[arg-type]
+    assert carry.guess([prev], (0.7, True)) == (0.7, False)
+    # runs that started with the flag set and ended with it still set: it holds after enough of them
+    held = AttemptResult(1, (0.0, True), (0.0, True), None, None)  # type: ignore[arg-type]
+    for k in range(MIN_EVIDENCE):
+        assert not carry.holds(1), k
+        carry.observe(held)
+    assert carry.holds(1)
+    assert carry.guess([prev], (0.7, True)) == (0.7, True)
+    # runs that started with the value latch away from its initial value and replaced it
+    moved = AttemptResult(2, (0.7, False), (-0.7, False), None, None)  # type: ignore[arg-type]
+    for _ in range(MIN_EVIDENCE):
+        carry.observe(moved)
+    assert not carry.holds(0)
+    # the closest earlier run (most variables equal to the start) is the one used
+    near = AttemptResult(0, (0.7, True), (0.7, True), None, None)  # type: ignore[arg-type]
+    assert carry.guess([prev, near], (0.7, True)) == (0.7, True)
+    assert carry.guess([], (0.7, True)) == (0.7, True)  # no run yet: passed through
+
+
+def test_speculation_on_the_released_spec_needs_few_passes():
+    """pss.yaml with the expert over two slots: the guess keeps the attempts in one or two
+    passes (the chain's exactness is the test above)."""
+    task = UnitTask("u", "expert", None, 0, ShieldSpec(), tuple(protocol(LOT, 1, 0, 2)))
+    res = run_unit(task)
+    assert res.passes <= 2 and res.lanes_run <= 2 * len(task.attempts)
