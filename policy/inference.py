@@ -12,6 +12,9 @@ arithmetic and differ only by float32 rounding (tested: identical tokens, logits
   instead of after it (both are linear per pixel and the bilinear weights sum to one, so they
   commute; the convolution then runs on a quarter of the pixels), and skips the final resize when
   the map already has the BEV's size (a same-size bilinear resize is the identity);
+* the BEV encoder's 2x bilinear input resize and its 7 x 7 stride-2 stem are one 5 x 5 stride-1
+  convolution of the raster away from the border (`_UpStem`), the border strips computed the
+  original way;
 * the Transformer encoder and decoder are batch-first copies with the same weights, which lets
   PyTorch use its fused inference kernels and drops the transposes.
 
@@ -64,21 +67,84 @@ class _Block(nn.Module):
         return F.relu_(self.conv2(F.relu_(self.conv1(x))) + identity)
 
 
-class _Encoder(nn.Module):
-    """``ResNetBevEncoder.forward`` with folded BatchNorm (layer4 is never called)."""
+#: 1-D weights of "bilinear 2x upsampling (align_corners=False), then tap k of a 7-tap stride-2
+#: convolution with padding 3" on the input offsets -2..2 of the output's own pixel, away from the
+#: border: tap k reads upsampled pixel 2o + k - 3, which mixes two input pixels 0.25 / 0.75
+_UP_TAPS = torch.tensor([[0.75, 0.25, 0.0, 0.0, 0.0],   # k = 0: up[2(o-2)+1] = .75 x[o-2] + .25 x[o-1]
+                         [0.25, 0.75, 0.0, 0.0, 0.0],   # k = 1: up[2(o-1)]   = .25 x[o-2] + .75 x[o-1]
+                         [0.0, 0.75, 0.25, 0.0, 0.0],   # k = 2: up[2(o-1)+1] = .75 x[o-1] + .25 x[o]
+                         [0.0, 0.25, 0.75, 0.0, 0.0],   # k = 3: up[2o]       = .25 x[o-1] + .75 x[o]
+                         [0.0, 0.0, 0.75, 0.25, 0.0],   # k = 4: up[2o+1]     = .75 x[o]   + .25 x[o+1]
+                         [0.0, 0.0, 0.25, 0.75, 0.0],   # k = 5: up[2(o+1)]   = .25 x[o]   + .75 x[o+1]
+                         [0.0, 0.0, 0.0, 0.75, 0.25]],  # k = 6: up[2(o+1)+1] = .75 x[o+1] + .25 x[o+2]
+                        dtype=torch.float64)
 
-    def __init__(self, enc: ResNetBevEncoder) -> None:
+
+#: below this batch the four strip passes cost more than the resize they save (batch 1: +9 %;
+#: batch 384: -14 %, benchmarks/bench_policy.py); both paths are the same function
+UP_STEM_MIN_BATCH = 8
+
+
+class _UpStem(nn.Module):
+    """``conv(interpolate(x, 2x, bilinear))`` for a 7 x 7, stride-2, padding-3 convolution,
+    without the upsampled image: away from the border the composition is one 5 x 5, stride-1
+    convolution of ``x`` (kernel ``A^T W A`` with `_UP_TAPS` = A), which costs a quarter of the
+    upsampled one and skips the resize. The two outermost output rows and columns on each side
+    see the upsampling's clamped edge and the convolution's zero padding; they are computed the
+    original way on 4-pixel strips of ``x`` (upsampling a strip clamps at its inner edge, which
+    only upsampled rows those output pixels do not read see). Equal to the original up to
+    float32 rounding (``tests/policy/test_inference.py``)."""
+
+    def __init__(self, stem: nn.Conv2d) -> None:
+        super().__init__()
+        assert stem.kernel_size == (7, 7) and stem.stride == (2, 2) and stem.padding == (3, 3)
+        self.stem = stem
+        a = _UP_TAPS
+        w = stem.weight.detach().to(torch.float64)
+        k5 = torch.einsum("oikl,kp,lq->oipq", w, a, a).to(torch.float32)
+        self.conv5 = nn.Conv2d(stem.in_channels, stem.out_channels, 5, 1, 2, bias=True)
+        with torch.no_grad():
+            self.conv5.weight.copy_(k5)
+            self.conv5.bias.copy_(stem.bias.detach())  # type: ignore[union-attr]
+
+    def _orig(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        return self.stem(F.interpolate(x, size=(2 * h, 2 * w), mode="bilinear", align_corners=False))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        if h < 8 or w < 8:
+            return self._orig(x)
+        out = self.conv5(x)
+        out[:, :, :2] = self._orig(x[:, :, :4])[:, :, :2]
+        out[:, :, h - 2:] = self._orig(x[:, :, h - 4:])[:, :, 2:]
+        out[:, :, :, :2] = self._orig(x[:, :, :, :4])[:, :, :, :2]
+        out[:, :, :, w - 2:] = self._orig(x[:, :, :, w - 4:])[:, :, :, 2:]
+        return out
+
+
+class _Encoder(nn.Module):
+    """``ResNetBevEncoder.forward`` with folded BatchNorm (layer4 is never called); a 2x input
+    resize and the 7 x 7 stem run as one 5 x 5 convolution (`_UpStem`)."""
+
+    def __init__(self, enc: ResNetBevEncoder, in_px: int | None = None) -> None:
         super().__init__()
         self.resize_to = enc.resize_to
         self.stem = _fold(enc.conv1, enc.bn1)
+        self.up_stem = _UpStem(self.stem) if (in_px is not None and enc.resize_to == 2 * in_px) else None
         self.blocks = nn.Sequential(*[_Block(b) for layer in (enc.layer1, enc.layer2, enc.layer3)  # type: ignore[arg-type]
                                       for b in layer])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = x.contiguous(memory_format=_CL)
-        if self.resize_to is not None:
-            x = F.interpolate(x, size=(self.resize_to, self.resize_to), mode="bilinear", align_corners=False)
-        x = F.max_pool2d(F.relu_(self.stem(x)), kernel_size=3, stride=2, padding=1)
+        if (self.up_stem is not None and x.shape[0] >= UP_STEM_MIN_BATCH
+                and x.shape[-1] * 2 == self.resize_to and x.shape[-2] * 2 == self.resize_to):
+            x = self.up_stem(x)
+        else:
+            if self.resize_to is not None:
+                x = F.interpolate(x, size=(self.resize_to, self.resize_to), mode="bilinear", align_corners=False)
+            x = self.stem(x)
+        x = F.max_pool2d(F.relu_(x), kernel_size=3, stride=2, padding=1)
         return self.blocks(x)
 
 
@@ -127,7 +193,7 @@ class FastPredictor(nn.Module):
             raise ValueError("FastPredictor handles the raster (bev_small) configuration")
         self.cfg = cfg = model.cfg
         model = model.eval()
-        self.encoder = _Encoder(model.bev_encoder)
+        self.encoder = _Encoder(model.bev_encoder, model.cfg.bev_size_px)
         fusion = model.feature_fusion
         self.pos_embed = fusion.pos_embed.detach().clone()
         self.motion_encoder = copy.deepcopy(fusion.motion_encoder)

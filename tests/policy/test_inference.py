@@ -11,7 +11,7 @@ pytest.importorskip("safetensors")
 from torch import nn  # noqa: E402
 
 from policy.config import CONFIGS  # noqa: E402
-from policy.inference import FastPredictor, _fold  # noqa: E402
+from policy.inference import FastPredictor, _fold, _UpStem  # noqa: E402
 from policy.model import ParkingModel  # noqa: E402
 from policy.sim_policy import TransformerPolicy, load_model  # noqa: E402
 from sim.batch import BatchWorld  # noqa: E402
@@ -69,6 +69,27 @@ def test_tokens_equal_and_logits_agree(which: str) -> None:
         assert torch.equal(seq, fseq)
         torch.testing.assert_close(fseg, seg, atol=1e-4, rtol=1e-4)
         assert (fseg.argmax(1) == seg.argmax(1)).float().mean() > 0.999
+
+
+@pytest.mark.parametrize("side", [8, 13, 64])
+def test_up_stem_equals_bilinear_resize_then_the_strided_stem(side: int) -> None:
+    """The 5 x 5 composition and its border strips give what the 2x resize and the 7 x 7
+    stride-2 convolution give, at every output pixel (the border ones included), for any side."""
+    g = torch.Generator().manual_seed(side)
+    stem = nn.Conv2d(3, 8, 7, 2, 3, bias=True)
+    with torch.no_grad():
+        stem.weight.copy_(torch.randn(stem.weight.shape, generator=g))
+        stem.bias.copy_(torch.randn(8, generator=g))  # type: ignore[union-attr]
+    up = _UpStem(stem)
+    for x in (torch.rand(5, 3, side, side, generator=g), (torch.rand(5, 3, side, side, generator=g) < 0.2).float()):
+        want = stem(torch.nn.functional.interpolate(x, size=(2 * side, 2 * side), mode="bilinear",
+                                                    align_corners=False))
+        got = up(x.contiguous(memory_format=torch.channels_last))
+        assert got.shape == want.shape
+        torch.testing.assert_close(got, want, rtol=0, atol=1e-4)
+        # not the composition alone: the border pixels differ from it
+        inner = up.conv5(x)
+        assert (inner[:, :, 0] - want[:, :, 0]).abs().max() > 1e-3
 
 
 def test_the_model_is_left_untouched() -> None:
