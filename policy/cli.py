@@ -117,12 +117,14 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
         at_least(opt, value, 1)
     at_least("--seed", args.seed, 0)
     at_least("--dagger-repeat", args.dagger_repeat, 0)
+    if not 0.0 <= args.beta <= 1.0:
+        raise UsageError(f"--beta must be within [0, 1], got {args.beta}")
     positive("--lr", args.lr)
     cfg = DaggerConfig(data=args.data, checkpoint=args.checkpoint, out=str(_out_dir(args.out)),
                        rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed,
                        attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
                        threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr,
-                       dagger_repeat=args.dagger_repeat)
+                       dagger_repeat=args.dagger_repeat, beta=args.beta)
     if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
                                                                          and args.max_steps < 1):
         raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
@@ -228,6 +230,9 @@ def _parser() -> argparse.ArgumentParser:
                         "itself tracked (within 1.5 m of the truth)")
     d.add_argument("--dagger-repeat", type=int, default=0,
                    help="extra passes per epoch over the DAgger shards (the policy's own states)")
+    d.add_argument("--beta", type=float, default=0.0,
+                   help="probability that a rollout decision is the expert's instead of the policy's (the "
+                        "DAgger mixture; the label is the expert's either way)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     s = sub.add_parser("ship", help="copy a trained checkpoint into the package", formatter_class=fmt)

@@ -53,14 +53,18 @@ class DaggerConfig:
     hint_jitter_p: float = 0.5
     lr: float = 7.5e-5  # the fine-tune's Adam learning rate (the paper's by default)
     dagger_repeat: int = 0  # extra passes per epoch over the DAgger shards (policy.train.TrainConfig)
+    beta: float = 0.0  # probability that a rollout decision is the expert's (Ross et al. 2011's mixture)
 
 
 class _Labelled:
     """Drive with the policy, record the expert's command on the same observation."""
 
-    def __init__(self, policy, expert, hint: str = "ground_truth", hint_max_m: float = 1.5) -> None:
+    def __init__(self, policy, expert, hint: str = "ground_truth", hint_max_m: float = 1.5,
+                 beta: float = 0.0, seed: int = 0) -> None:
         self.policy, self.expert = policy, expert
         self.hint, self.hint_max_m = hint, hint_max_m
+        # Ross et al.'s mixture: each decision of each lane is the expert's with probability beta
+        self.beta, self.rng = beta, np.random.default_rng(seed)
         self.rows: list[dict[str, np.ndarray]] = []
 
     def reset(self, world, lanes: np.ndarray) -> None:
@@ -75,6 +79,8 @@ class _Labelled:
             near = np.hypot(*(fed - target[:, :2]).T) <= self.hint_max_m
             target[:, :2] = np.where(near[:, None], fed, target[:, :2])
         cmd = self.policy.act(obs, lanes)
+        if self.beta > 0.0:
+            cmd = np.where(self.rng.random(len(lanes)) < self.beta, label, cmd)
         self.rows.append({"lane": np.asarray(lanes).copy(), "x": obs.x[lanes], "y": obs.y[lanes],
                           "yaw": obs.yaw[lanes], "ego_motion": obs.ego_motion[lanes],
                           "target_point": target, "label": label.copy()})
@@ -147,7 +153,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         if len(plannable) < world.n:  # a start pose the expert cannot park from labels nothing
             attempts = [attempts[i] for i in plannable]
             world = BatchWorld.build(lot, attempts)
-        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert, cfg.hint, cfg.hint_max_m)
+        drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert, cfg.hint, cfg.hint_max_m,
+                        beta=cfg.beta, seed=cfg.seed + it)
         res = run_batch(world, drv)
         tsr = float(np.mean(res.judge.outcome == Outcome.TARGET_SUCCESS))
         s = _samples(drv.rows)

@@ -185,3 +185,38 @@ def test_dagger_tracked_hint_stores_the_policys_point_within_reach() -> None:
         np.testing.assert_allclose(row["target_point"][:, :2], want)
         np.testing.assert_allclose(row["target_point"][:, 2], truth[:, 2])
         np.testing.assert_allclose(row["label"]["steer"], 0.3)
+
+
+def test_dagger_mixture_drives_with_the_expert_with_probability_beta() -> None:
+    """beta: each decision of each lane is the expert's command with probability beta (Ross et
+    al.'s mixture); the stored label is the expert's whatever drove."""
+    from types import SimpleNamespace
+
+    from policy.dagger import _Labelled
+    from sim.vehicle import new_commands
+
+    class Policy:
+        def hint(self, obs, lanes):
+            return np.zeros((len(lanes), 2))
+
+        def act(self, obs, lanes):
+            c = new_commands(len(lanes))
+            c["throttle"] = 0.2
+            return c
+
+    class Expert:
+        def act(self, obs, lanes):
+            c = new_commands(len(lanes))
+            c["brake"] = 0.4
+            return c
+
+    n = 4000
+    obs = SimpleNamespace(target_point=np.zeros((n, 3)), x=np.zeros(n), y=np.zeros(n), yaw=np.zeros(n),
+                          ego_motion=np.zeros((n, 3), np.float32))
+    for beta in (0.0, 0.3, 1.0):
+        drv = _Labelled(Policy(), Expert(), "ground_truth", 1.5, beta=beta, seed=1)
+        cmd = drv.act(obs, np.arange(n))
+        share = float(np.mean(cmd["brake"] == 0.4))
+        assert abs(share - beta) < 0.03, (beta, share)
+        np.testing.assert_array_equal(cmd["throttle"] == 0.2, cmd["brake"] == 0.0)
+        np.testing.assert_allclose(drv.rows[0]["label"]["brake"], 0.4)
