@@ -126,7 +126,7 @@ class UnitResult:
 _POLICIES: dict[tuple[str, str | None, int, str | None], BatchPolicy] = {}
 _LOTS: dict[tuple[bool, bool], LotMap] = {}
 _SPECS: dict[ShieldSpec, Any] = {}
-_MEMOS: dict[tuple[str, str | None], Any] = {}
+_MEMOS: dict[str | None, Any] = {}  # checkpoint -> the transformer's shared memo
 
 
 def build_policy(name: str, faults: str | None, seed: int, checkpoint: str | None = None,
@@ -175,12 +175,11 @@ def _shared_memo(policy: str, checkpoint: str | None) -> Any:
     True (a memo of the policy's own) for a policy that is not the package's transformer."""
     if policy != "transformer":
         return True
-    key = (policy, checkpoint)
-    if key not in _MEMOS:
+    if checkpoint not in _MEMOS:
         from policy.decision_memo import DecisionMemo
 
-        _MEMOS[key] = DecisionMemo()
-    return _MEMOS[key]
+        _MEMOS[checkpoint] = DecisionMemo()
+    return _MEMOS[checkpoint]
 
 
 def _cached_lot(task: UnitTask) -> LotMap:
@@ -447,7 +446,7 @@ def _guess(prev: AttemptResult | None, start: StateKey | None,
         return start if prev is None else prev.final
     if holds is None:
         holds = (True,) * len(start)
-    return tuple(f if (f != s0 or (s != s0 and not h)) else s
+    return tuple(s if (f == s0 and h) else f
                  for f, s0, s, h in zip(prev.final, prev.start, start, holds, strict=True))
 
 
