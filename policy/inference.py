@@ -15,8 +15,13 @@ arithmetic and differ only by float32 rounding (tested: identical tokens, logits
 * the BEV encoder's 2x bilinear input resize and its 7 x 7 stride-2 stem are one 5 x 5 stride-1
   convolution of the raster away from the border (`_UpStem`), the border strips computed the
   original way;
-* the Transformer encoder and decoder are batch-first copies with the same weights, which lets
-  PyTorch use its fused inference kernels and drops the transposes.
+* the Transformer encoder is a batch-first copy with the same weights, which lets PyTorch use
+  its fused inference kernels and drops the transposes;
+* the decoder decodes incrementally (`_CachedDecoder`): the cross-attention keys and values of
+  the fused tokens are projected once per decision instead of once per decoded token, and each
+  step runs only the newest position through the layers against cached self-attention keys and
+  values. Under the causal mask an earlier position's activations never depend on a later token,
+  so this is the same function as re-running the whole prefix (the released loop).
 
 The model itself is not modified; training and the released decoding loop keep using it.
 ``python benchmarks/bench_policy.py`` measures both paths side by side.
@@ -31,7 +36,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from policy.model import ParkingModel, causal_mask
+from policy.model import ParkingModel
 from policy.resnet import BasicBlock, ResNetBevEncoder
 from policy.target import target_channel
 from policy.tokenizer import BOS, FRAME_TOKENS, PAD
@@ -170,18 +175,69 @@ class _Segmentation(nn.Module):
         return self.conv1(F.relu_(self.conv3(x)))
 
 
-def _batch_first(layer: nn.Module, n: int, decoder: bool) -> nn.Module:
-    """A batch-first ``nn.TransformerEncoder``/``Decoder`` with ``layer``'s stack's weights."""
+def _batch_first(layer: nn.Module, n: int) -> nn.Module:
+    """A batch-first ``nn.TransformerEncoder`` with ``layer``'s stack's weights."""
     first: Any = layer.layers[0]  # type: ignore[index]
     d, heads = first.self_attn.embed_dim, first.self_attn.num_heads
     ff = first.linear1.out_features
-    if decoder:
-        new: nn.Module = nn.TransformerDecoder(nn.TransformerDecoderLayer(d, heads, ff, 0.0, batch_first=True), n)
-    else:
-        new = nn.TransformerEncoder(nn.TransformerEncoderLayer(d, heads, ff, 0.0, batch_first=True), n,
-                                    enable_nested_tensor=False)
+    new = nn.TransformerEncoder(nn.TransformerEncoderLayer(d, heads, ff, 0.0, batch_first=True), n,
+                                enable_nested_tensor=False)
     new.load_state_dict(layer.state_dict(), strict=True)
     return new.eval()
+
+
+class _CachedDecoder(nn.Module):
+    """Greedy decoding of a post-norm ``nn.TransformerDecoder`` stack, one position per step."""
+
+    def __init__(self, layer_stack: nn.Module, embedding: nn.Embedding, pos: torch.Tensor, output: nn.Linear) -> None:
+        super().__init__()
+        layers: Any = layer_stack.layers  # type: ignore[attr-defined]
+        first = layers[0]
+        if first.norm_first or first.activation is not F.relu:
+            raise ValueError("_CachedDecoder handles the post-norm ReLU decoder layer")
+        self.layers = copy.deepcopy(layers)
+        self.heads = first.self_attn.num_heads
+        self.d = first.self_attn.embed_dim
+        self.embedding = copy.deepcopy(embedding)
+        self.pos = pos.detach().clone()  # (1, L, d)
+        self.output = copy.deepcopy(output)
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:  # (B, n, d) -> (B, heads, n, d / heads)
+        b, n, _ = x.shape
+        return x.view(b, n, self.heads, self.d // self.heads).transpose(1, 2)
+
+    def forward(self, memory: torch.Tensor, steps: int) -> torch.Tensor:
+        b, d = memory.shape[0], self.d
+        cross = []
+        for lay in self.layers:  # the memory's keys and values, once per decision
+            w, bias = lay.multihead_attn.in_proj_weight, lay.multihead_attn.in_proj_bias
+            kv = F.linear(memory, w[d:], bias[d:])
+            cross.append((self._split(kv[..., :d]), self._split(kv[..., d:])))
+        keys: list[list[torch.Tensor]] = [[] for _ in self.layers]
+        values: list[list[torch.Tensor]] = [[] for _ in self.layers]
+        seq = torch.full((b, 1), BOS, dtype=torch.long)
+        pad_mask: torch.Tensor | None = None  # (B, 1, 1, n) -inf at PAD keys, only once one is decoded
+        for step in range(steps):
+            x = self.embedding(seq[:, -1:]) + self.pos[:, step:step + 1]  # (B, 1, d)
+            for j, lay in enumerate(self.layers):
+                sa = lay.self_attn
+                qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias)
+                keys[j].append(self._split(qkv[..., d:2 * d]))
+                values[j].append(self._split(qkv[..., 2 * d:]))
+                a = F.scaled_dot_product_attention(self._split(qkv[..., :d]), torch.cat(keys[j], dim=2),
+                                                   torch.cat(values[j], dim=2), attn_mask=pad_mask)
+                x = lay.norm1(x + sa.out_proj(a.transpose(1, 2).reshape(b, 1, d)))
+                ca = lay.multihead_attn
+                q = F.linear(x, ca.in_proj_weight[:d], ca.in_proj_bias[:d])
+                a = F.scaled_dot_product_attention(self._split(q), *cross[j])
+                x = lay.norm2(x + ca.out_proj(a.transpose(1, 2).reshape(b, 1, d)))
+                x = lay.norm3(x + lay.linear2(F.relu(lay.linear1(x))))
+            # softmax before argmax as the released loop: ties after rounding resolve the same way
+            nxt = self.output(x[:, 0]).softmax(dim=-1).argmax(dim=-1, keepdim=True)
+            seq = torch.cat([seq, nxt], dim=1)
+            if pad_mask is not None or bool((nxt == PAD).any()):
+                pad_mask = torch.zeros(seq.shape, dtype=x.dtype).masked_fill(seq == PAD, float("-inf"))[:, None, None]
+        return seq
 
 
 class FastPredictor(nn.Module):
@@ -197,12 +253,9 @@ class FastPredictor(nn.Module):
         fusion = model.feature_fusion
         self.pos_embed = fusion.pos_embed.detach().clone()
         self.motion_encoder = copy.deepcopy(fusion.motion_encoder)
-        self.tf_encoder = _batch_first(fusion.tf_encoder, cfg.encoder_layers, decoder=False)
+        self.tf_encoder = _batch_first(fusion.tf_encoder, cfg.encoder_layers)
         cp = model.control_predict
-        self.dec_pos = cp.pos_embed.detach().clone()
-        self.embedding = copy.deepcopy(cp.embedding)
-        self.tf_decoder = _batch_first(cp.tf_decoder, cfg.decoder_layers, decoder=True)
-        self.output = copy.deepcopy(cp.output)
+        self.decoder = _CachedDecoder(cp.tf_decoder, cp.embedding, cp.pos_embed, cp.output)
         self.segmentation = _Segmentation(model)
         self.motion_mask = torch.tensor([1.0, 1.0, 1.0] if cfg.imu else [1.0, 0.0, 0.0])
         self.eval()
@@ -228,14 +281,4 @@ class FastPredictor(nn.Module):
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Tokens (B, 1 + steps) and segmentation logits, as ``ParkingModel.predict``."""
         fuse = self.encode(data)
-        b = fuse.shape[0]
-        seq = torch.full((b, 1), BOS, dtype=torch.long)
-        for _ in range(steps):
-            n = seq.shape[1]
-            x = self.embedding(seq) + self.dec_pos[:, :n]
-            pad = torch.zeros(seq.shape, dtype=x.dtype).masked_fill(seq == PAD, float("-inf"))
-            out = self.tf_decoder(x, fuse, tgt_mask=causal_mask(n), tgt_key_padding_mask=pad)
-            # softmax before argmax as the released loop: ties after rounding resolve the same way
-            nxt = self.output(out[:, -1]).softmax(dim=-1).argmax(dim=-1, keepdim=True)
-            seq = torch.cat([seq, nxt], dim=1)
-        return seq, self.segmentation(fuse)
+        return self.decoder(fuse, steps), self.segmentation(fuse)

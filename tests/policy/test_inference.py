@@ -71,6 +71,28 @@ def test_tokens_equal_and_logits_agree(which: str) -> None:
         assert (fseg.argmax(1) == seg.argmax(1)).float().mean() > 0.999
 
 
+def test_cached_decoder_masks_a_decoded_pad_as_the_released_loop() -> None:
+    """Greedy decoding may emit PAD; the released loop then masks that key for later tokens. A
+    PAD bias that makes some lanes pick PAD midway and go on checks the incremental decoder's mask."""
+    from policy.tokenizer import PAD
+
+    model = _randomised_model()
+    data = _batch(256, 4)
+    out_layer = model.control_predict.output
+    base = out_layer.bias[PAD].item()
+    for extra in np.linspace(0.0, 12.0, 49):
+        with torch.no_grad():
+            out_layer.bias[PAD] = base + float(extra)
+        seq, _ = model.predict(data)
+        after_pad = (seq[:, 1:3] == PAD) & (seq[:, 2:4] != PAD)
+        if int(after_pad.any(dim=1).sum()) > 0 and float((seq[:, 1:] == PAD).float().mean()) < 0.9:
+            break
+    else:
+        pytest.fail("no PAD bias gave a PAD followed by a token")
+    fseq, _ = FastPredictor(model).predict(data)
+    assert torch.equal(fseq, seq)
+
+
 @pytest.mark.parametrize("side", [8, 13, 64])
 def test_up_stem_equals_bilinear_resize_then_the_strided_stem(side: int) -> None:
     """The 5 x 5 composition and its border strips give what the 2x resize and the 7 x 7
