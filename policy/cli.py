@@ -1,9 +1,9 @@
 """``pss-policy``: make the policy's data, train it, ship it, inspect it.
 
   pss-policy gen-data [--out DIR] [--train-rounds 4] [--val-rounds 1] [--samples 6] [--seed 1000]
-                      [--expert staged|plan]
+                      [--expert staged|perceivable|plan]
   pss-policy train    [--data DIR] [--out DIR] [--epochs 8] [--batch 32] [--resume]
-  pss-policy dagger   [--data DIR] [--checkpoint FILE] [--out DIR] [--rounds 1] [--expert staged|plan]
+  pss-policy dagger   [--data DIR] [--checkpoint FILE] [--out DIR] [--rounds 1] [--expert staged|perceivable|plan]
   pss-policy ship     --from DIR/best.safetensors [--to policy/weights/bev_small.safetensors]
   pss-policy info     [--model bev_small|e2e_parking] [--checkpoint FILE]
 
@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from policy.data import EXPERTS
 from pss_spec.clitools import (
     OneLineParser,
     UsageError,
@@ -177,7 +178,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--samples", type=int, default=6, help="start poses drawn per slot and round")
     g.add_argument("--seed", type=int, default=1000, help="base layout seed (evaluation uses 0..15)")
     g.add_argument("--save-rot-deg", type=float, default=6.0, help="save rule heading tolerance (reference 0.5)")
-    g.add_argument("--expert", default="staged", choices=["staged", "plan"],
+    g.add_argument("--expert", default="staged", choices=list(EXPERTS),
                    help="staged: canonical staging pose, re-planned off the path (sim.staged_expert); "
                         "plan: the start-pose plan of sim.expert")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -223,7 +224,7 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--attempts-per-slot", type=int, default=6, help="rollouts per training slot and iteration")
     d.add_argument("--max-steps", type=int, default=None, help="cap the fine-tuning steps per epoch")
     d.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    d.add_argument("--expert", default="staged", choices=["staged", "plan"], help="the labelling expert")
+    d.add_argument("--expert", default="staged", choices=list(EXPERTS), help="the labelling expert")
     d.add_argument("--lr", type=float, default=7.5e-5, help="fine-tuning learning rate (the paper's)")
     d.add_argument("--hint", default="ground_truth", choices=["ground_truth", "tracked"],
                    help="target hint stored with the policy's states: the truth, or the point the policy "

@@ -132,15 +132,22 @@ def _episodes_to_samples(res, world, keep: np.ndarray, mcfg: ModelConfig) -> dic
 
 
 def make_expert(name: str):
-    """The demonstrating/labelling expert by name: "staged" (default) or "plan"."""
-    from sim.expert import ExpertPolicy
-    from sim.staged_expert import StagedExpert
+    """The demonstrating/labelling expert by name (``EXPERTS``): "staged" (default), "perceivable"
+    (the staged expert whose commands at a cusp and against the run's direction depend only on what
+    the policy perceives: ``ExpertConfig.go_at_cusp`` and ``wrong_way_throttle``) or "plan"."""
+    from sim.expert import ExpertConfig, ExpertPolicy
+    from sim.staged_expert import StagedExpert, StagedExpertConfig
 
     if name == "staged":
         return StagedExpert()
+    if name == "perceivable":
+        return StagedExpert(StagedExpertConfig(expert=ExpertConfig(go_at_cusp=True, wrong_way_throttle=True)))
     if name == "plan":
         return ExpertPolicy()
-    raise ValueError(f"expert must be 'staged' or 'plan', not {name!r}")
+    raise ValueError(f"expert must be one of {', '.join(EXPERTS)}, not {name!r}")
+
+
+EXPERTS = ("staged", "perceivable", "plan")
 
 
 def generate(out_dir: Path, cfg: DataConfig | None = None, *, progress: bool = True) -> dict[str, object]:

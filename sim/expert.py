@@ -36,6 +36,16 @@ class ExpertConfig:
     brake_step: float = 0.2  # brake in {0, 0.2, ..., 1.0}
     steer_max: float = 0.7
     steer_step: float = 0.1
+    # Labelling a learner's states (policy.dagger): what the expert's command depends on should be
+    # what the learner perceives (one BEV frame, the *unsigned* speed). Both off: the demonstrator.
+    # go_at_cusp: on the decision a run is completed standing, command the next run's first
+    # command instead of one more full brake (a standing car at a cusp is otherwise labelled
+    # "brake" once and "go" once from the same frame).
+    go_at_cusp: bool = False
+    # wrong_way_throttle: moving against the run's direction, throttle in the run's direction (in
+    # sim.vehicle this decelerates the car to a stop and then drives it) instead of a full brake,
+    # whose trigger is the sign of the velocity the learner cannot see.
+    wrong_way_throttle: bool = False
     planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
@@ -147,6 +157,13 @@ class ExpertPolicy:
         switch = at_end & ~last_run & (speed < 0.05)
         self.run[li] = np.where(switch, self.run[li] + 1, self.run[li])
         self.finished[li] |= at_end & last_run
+        if c.go_at_cusp and switch.any():  # the next run's command, on this decision
+            e_lat, e_yaw = e_lat.copy(), e_yaw.copy()
+            nxt = ExpertPolicy.act(self, obs, li[switch])
+            e_lat[switch], e_yaw[switch] = self.e_lat, self.e_yaw
+            self.e_lat, self.e_yaw = e_lat, e_yaw
+        else:
+            nxt = None
         kappa = np.where(pdir > 0, pk - c.k_lat_per_m2 * e_lat - c.k_yaw_per_m * e_yaw,
                          pk - c.k_lat_per_m2 * e_lat + c.k_yaw_per_m * e_yaw)
         steer = np.clip(np.arctan(p.wheelbase_m * kappa) / math.radians(p.max_steer_deg),
@@ -157,6 +174,9 @@ class ExpertPolicy:
         stop = at_end | self.finished[li]
         wrong_way = v * pdir < -0.02
         err = v_ref - speed
+        if c.wrong_way_throttle:  # progress along the run is negative: drive toward it
+            err = np.where(wrong_way, v_ref + speed, err)
+            wrong_way = np.zeros_like(wrong_way)
         cmd = new_commands(li.size)
         throttle = np.clip(0.12 + 0.8 * err, 0.0, c.throttle_max)
         throttle = np.where(err < -0.15, 0.0, throttle)
@@ -171,4 +191,6 @@ class ExpertPolicy:
         cmd["brake"] = np.where(hard, 1.0, np.minimum(brake, 1.0))
         cmd["steer"] = np.where(self.finished[li], 0.0, steer)
         cmd["reverse"] = np.where(self.finished[li], True, pdir < 0)
+        if nxt is not None:
+            cmd[switch] = nxt
         return cmd
