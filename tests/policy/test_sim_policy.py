@@ -16,9 +16,9 @@ from sim.protocol import protocol  # noqa: E402
 from sim.runner import run_batch  # noqa: E402
 from sim.world import load_lot  # noqa: E402
 
-# slot 2-13, pose 2 (yaw +90), round 0: parked by the shipped checkpoint at seed 0, alone or in
+# slot 2-7, pose 2 (yaw +90), round 0: parked by the shipped checkpoint at seed 0, alone or in
 # the 384-lane protocol batch
-FIXED = ("2-13", 2)
+FIXED = ("2-7", 2)
 
 
 def _world(slot: str, pose: int, rounds: int = 1) -> BatchWorld:
