@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import itertools
 
-import numpy as np
 import pytest
 
 from sim.batch import BatchWorld
@@ -16,6 +15,7 @@ from sim.protocol import Attempt
 from sim.runner import run_batch
 from sim.staged_expert import StagedExpert, StagedExpertConfig
 from sim.world import load_lot
+from tests.sim.overridden import Overridden
 
 pytest.importorskip("rsplan", reason="rsplan not installed: pip install rsplan")
 
@@ -59,31 +59,13 @@ def test_at_a_standing_cusp_the_perceivable_expert_drives_off_at_once():
     assert b_perc == 0
 
 
-class _WrongGear:
-    """The expert labels; the car is driven backward for the first `n` decisions (a learner's error)."""
-
-    def __init__(self, cfg: StagedExpertConfig | None, n: int) -> None:
-        self.expert, self.n, self.k = StagedExpert(cfg), n, 0
-        self.labels: list[np.ndarray] = []
-        self.v: list[float] = []
-
-    def reset(self, world, lanes):
-        self.expert.reset(world, lanes)
-
-    def act(self, obs, lanes):
-        cmd = self.expert.act(obs, lanes)
-        self.k += 1
-        if self.k <= self.n:
-            self.labels.append(cmd.copy())
-            self.v.append(float(obs.v_long[lanes][0]))
-            cmd = cmd.copy()
-            cmd["throttle"], cmd["brake"], cmd["reverse"], cmd["steer"] = 0.3, 0.0, True, 0.0
-        return cmd
+def _backward(cmd) -> None:
+    cmd["throttle"], cmd["brake"], cmd["reverse"], cmd["steer"] = 0.3, 0.0, True, 0.0
 
 
 @pytest.mark.parametrize("cfg", [None, PERCEIVABLE], ids=["staged", "perceivable"])
 def test_moving_against_the_run_the_label_is_a_brake_or_a_drive_toward_it(cfg):
-    drv = _WrongGear(cfg, 6)
+    drv = Overridden(StagedExpert(cfg), 6, _backward)  # driven backward: a learner's error
     res = run_batch(_world(("2-3",)), drv)
     backward = [lab for lab, v in zip(drv.labels, drv.v, strict=True) if v < -0.05]
     assert len(backward) >= 3

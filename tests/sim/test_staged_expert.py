@@ -15,6 +15,7 @@ from sim.protocol import Attempt
 from sim.runner import run_batch
 from sim.staged_expert import StagedExpert
 from sim.world import load_lot
+from tests.sim.overridden import Overridden
 
 pytest.importorskip("rsplan", reason="rsplan not installed: pip install rsplan")
 
@@ -50,21 +51,8 @@ def test_the_manoeuvre_reverses_at_the_same_pose_whatever_the_start():
     assert cusps[0][0][1] > gy
 
 
-class _PushedOff:
-    """The expert drives, but its steering is forced hard left for the first `n` decisions."""
-
-    def __init__(self, n: int) -> None:
-        self.expert, self.n, self.k = StagedExpert(), n, 0
-
-    def reset(self, world, lanes):
-        self.expert.reset(world, lanes)
-
-    def act(self, obs, lanes):
-        cmd = self.expert.act(obs, lanes)
-        self.k += 1
-        if self.k <= self.n:
-            cmd["steer"] = 0.7
-        return cmd
+def _steer_left(cmd) -> None:
+    cmd["steer"] = 0.7
 
 
 def test_pushed_off_its_path_it_replans_and_still_parks():
@@ -72,7 +60,7 @@ def test_pushed_off_its_path_it_replans_and_still_parks():
     idx = lot.slot_ids.index("2-3")
     gy = float(lot.slot_xy_m[idx][1])
     world = BatchWorld.build(lot, [Attempt(0, 0, idx, "2-3", 0, 1, lot.aisle_x_m, gy - 5.0, 90.0)])
-    drv = _PushedOff(12)
+    drv = Overridden(StagedExpert(), 12, _steer_left)  # steering forced hard left
     res = run_batch(world, drv)
     assert drv.expert.replans >= 1
     assert int(res.judge.outcome[0]) == Outcome.TARGET_SUCCESS
