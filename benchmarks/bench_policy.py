@@ -1,6 +1,7 @@
 """Benchmark: the Transformer policy's decision latency and closed-loop evaluation time.
 
     python benchmarks/bench_policy.py [--json PATH] [--repeat N] [--threads 2] [--no-e2e] [--closed-loop]
+                                      [--against REV]
 
 Rows (median over --repeat after a warm-up, torch on --threads CPU threads):
 * AIT — the paper's average inference time: wall time of one ``predict`` at batch 1 (bev_small);
@@ -11,7 +12,11 @@ Rows (median over --repeat after a warm-up, torch on --threads CPU threads):
 * the whole decision at batch 384 as the simulator runs it (raster rendering + predict +
   tracking), per sample;
 * e2e_parking forward at batch 1 (4 cameras, for reference; not a target);
-* with --closed-loop: the 384-attempt protocol without shield, wall time; target <= 300 s.
+* with --closed-loop: the 384-attempt protocol without shield, wall time; target <= 300 s;
+* with --against REV (a git revision): ``FastPredictor`` of ``policy/inference.py`` as it was at
+  REV, interleaved with today's in 8 alternating pairs per batch size, the same tokens asserted;
+  the best of each and the median of the pairwise ratios (this machine is shared: a single ratio
+  can be off by 10 %).
 Prints a table and writes JSON (default: results/bench_policy.json).
 """
 
@@ -45,6 +50,43 @@ def _small_batch(b: int) -> dict[str, torch.Tensor]:
             "target_noise": torch.randint(-4, 5, (b, 2), generator=g)}
 
 
+def _inference_at(rev: str):
+    """``policy/inference.py`` as it was at git revision ``rev``, imported as its own module."""
+    import importlib.util
+    import subprocess
+    import sys
+    import tempfile
+
+    src = subprocess.run(["git", "show", f"{rev}:policy/inference.py"], check=True, capture_output=True,
+                         text=True, cwd=Path(__file__).resolve().parents[1]).stdout
+    path = Path(tempfile.mkdtemp()) / "inference_at_rev.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location("inference_at_rev", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["inference_at_rev"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _against(model, fast, rev: str, repeat: int) -> list[dict]:
+    old = _inference_at(rev).FastPredictor(model)
+    rows = []
+    for b in (1, 384):
+        d = _small_batch(b)
+        assert torch.equal(old.predict(d)[0], fast.predict(d)[0]), f"tokens differ from {rev}'s"
+        reps = 4 * repeat if b == 1 else max(3, repeat // 3)
+        t_old, t_new = [], []
+        for _ in range(8):
+            t_old.append(_median_s(lambda d=d: old.predict(d), reps))
+            t_new.append(_median_s(lambda d=d: fast.predict(d), reps))
+        rows.append({"row": f"FastPredictor at {rev}, batch {b}, per sample", "value_ms": 1e3 * min(t_old) / b,
+                     "target_ms": None})
+        rows.append({"row": f"  this FastPredictor / {rev}'s at batch {b} (median of 8 pairs)", "value_ms": None,
+                     "ratio": statistics.median(n / o for n, o in zip(t_new, t_old, strict=True)), "target_ms": None})
+    return rows
+
+
 def main() -> None:
     warnings.filterwarnings("ignore")
     ap = argparse.ArgumentParser()
@@ -53,6 +95,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-e2e", action="store_true", help="skip the camera model")
     ap.add_argument("--closed-loop", action="store_true", help="also time the 384-attempt protocol")
+    ap.add_argument("--against", metavar="REV", help="also time FastPredictor as it was at this git revision")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     from policy.sim_policy import load_model
@@ -77,6 +120,9 @@ def main() -> None:
         rows.append({"row": f"{label} (ParkingModel.predict)", "value_ms": 1e3 * te / b, "target_ms": None})
         rows.append({"row": f"  ParkingModel.predict / FastPredictor at batch {b}", "value_ms": None,
                      "ratio": te / tf, "target_ms": None})
+
+    if args.against:
+        rows += _against(model, fast, args.against, args.repeat)
 
     from policy.sim_policy import TransformerPolicy
     from sim.batch import BatchWorld

@@ -15,8 +15,8 @@ arithmetic and differ only by float32 rounding (tested: identical tokens, logits
 * the BEV encoder's 2x bilinear input resize and its 7 x 7 stride-2 stem are one 5 x 5 stride-1
   convolution of the raster away from the border (`_UpStem`), the border strips computed the
   original way;
-* the Transformer encoder is a batch-first copy with the same weights, which lets PyTorch use
-  its fused inference kernels and drops the transposes;
+* the Transformer encoder runs batch first, written out around ``scaled_dot_product_attention``
+  (`_TokenEncoder`; same weights, no transposes);
 * the decoder decodes incrementally (`_CachedDecoder`): the cross-attention keys and values of
   the fused tokens are projected once per decision instead of once per decoded token, and each
   step runs only the newest position through the layers against cached self-attention keys and
@@ -90,15 +90,31 @@ _UP_TAPS = torch.tensor([[0.75, 0.25, 0.0, 0.0, 0.0],   # k = 0: up[2(o-2)+1] = 
 UP_STEM_MIN_BATCH = 8
 
 
+def _stem_taps(n: int) -> torch.Tensor:
+    """``M[o, k, i]`` (n, 7, n), float64: the weight of input pixel ``i`` in tap ``k`` of output
+    ``o`` of "bilinear 2x upsampling (align_corners=False), then a 7-tap stride-2 convolution with
+    zero padding 3" along one axis of length ``n`` — the clamped edge and the padding included.
+    Away from the border, ``M[o, :, o-2:o+3]`` is `_UP_TAPS`. Built by upsampling the identity
+    (PyTorch's 2-D bilinear resize is this 1-D one along each axis)."""
+    eye = torch.eye(n, dtype=torch.float64)[None]  # channel i = the unit image e_i
+    up = F.interpolate(eye, size=2 * n, mode="linear", align_corners=False)[0].T  # (2n, n)
+    up = F.pad(up, (0, 0, 3, 3))  # upsampled rows -3 .. 2n+2, zero outside (the padding)
+    idx = 2 * torch.arange(n)[:, None] + torch.arange(7)[None]  # padded row of tap k of output o
+    return up[idx]
+
+
 class _UpStem(nn.Module):
     """``conv(interpolate(x, 2x, bilinear))`` for a 7 x 7, stride-2, padding-3 convolution,
     without the upsampled image: away from the border the composition is one 5 x 5, stride-1
     convolution of ``x`` (kernel ``A^T W A`` with `_UP_TAPS` = A), which costs a quarter of the
     upsampled one and skips the resize. The two outermost output rows and columns on each side
-    see the upsampling's clamped edge and the convolution's zero padding; they are computed the
-    original way on 4-pixel strips of ``x`` (upsampling a strip clamps at its inner edge, which
-    only upsampled rows those output pixels do not read see). Equal to the original up to
-    float32 rounding (``tests/policy/test_inference.py``)."""
+    see the upsampling's clamped edge and the convolution's zero padding. There the operator is
+    still separable, with per-row (per-column) taps from `_stem_taps`: each border row pair is one
+    small convolution of the 4 outermost input rows (kernel 4 x 5, one output row per row of the
+    pair, stacked as channels), each border column pair likewise (5 x 4); the four 2 x 2 corners,
+    border in both axes, are computed the original way on the 8 x 8 image of the four 4 x 4 input
+    corners (a corner's outputs only read its own quadrant). Equal to the original up to float32
+    rounding (``tests/policy/test_inference.py``)."""
 
     def __init__(self, stem: nn.Conv2d) -> None:
         super().__init__()
@@ -111,20 +127,45 @@ class _UpStem(nn.Module):
         with torch.no_grad():
             self.conv5.weight.copy_(k5)
             self.conv5.bias.copy_(stem.bias.detach())  # type: ignore[union-attr]
+        self._border: dict[tuple[int, int], tuple[torch.Tensor, ...]] = {}
 
     def _orig(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
         return self.stem(F.interpolate(x, size=(2 * h, 2 * w), mode="bilinear", align_corners=False))
 
+    def _kernels(self, h: int, w: int) -> tuple[torch.Tensor, ...]:
+        """(top, bottom, left, right) kernels, each the two output rows (columns) of its side
+        stacked as output channels: (2 O, C, 4, 5) for rows, (2 O, C, 5, 4) for columns."""
+        if (h, w) not in self._border:
+            wt = self.stem.weight.detach().to(torch.float64)
+            a = _UP_TAPS
+            mh, mw = _stem_taps(h), _stem_taps(w)
+            rows = [mh[:2, :, :4], mh[h - 2:, :, h - 4:]]  # (2 outputs, 7 taps, 4 inputs)
+            cols = [mw[:2, :, :4], mw[w - 2:, :, w - 4:]]
+            ks = [torch.einsum("ockl,rki,lq->rociq", wt, v, a) for v in rows]
+            ks += [torch.einsum("ockl,kp,rlj->rocpj", wt, a, v) for v in cols]
+            self._border[(h, w)] = tuple(k.flatten(0, 1).to(torch.float32) for k in ks)
+        return self._border[(h, w)]
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
         if h < 8 or w < 8:
             return self._orig(x)
+        o = self.stem.out_channels
+        top, bottom, left, right = self._kernels(h, w)
+        bias = self.stem.bias.detach().repeat(2)  # type: ignore[union-attr]
         out = self.conv5(x)
-        out[:, :, :2] = self._orig(x[:, :, :4])[:, :, :2]
-        out[:, :, h - 2:] = self._orig(x[:, :, h - 4:])[:, :, 2:]
-        out[:, :, :, :2] = self._orig(x[:, :, :, :4])[:, :, :, :2]
-        out[:, :, :, w - 2:] = self._orig(x[:, :, :, w - 4:])[:, :, :, 2:]
+        for k, strip, at in ((top, x[:, :, :4], 0), (bottom, x[:, :, h - 4:], h - 2)):
+            y = F.conv2d(strip, k, bias, padding=(0, 2))  # (B, 2 O, 1, W): row r of the pair in block r
+            out[:, :, at:at + 2] = y[:, :, 0].unflatten(1, (2, o)).transpose(1, 2)
+        for k, strip, at in ((left, x[:, :, :, :4], 0), (right, x[:, :, :, w - 4:], w - 2)):
+            y = F.conv2d(strip, k, bias, padding=(2, 0))  # (B, 2 O, H, 1)
+            out[:, :, :, at:at + 2] = y[..., 0].unflatten(1, (2, o)).permute(0, 2, 3, 1)
+        rows = torch.cat([x[:, :, :4], x[:, :, h - 4:]], dim=2)
+        corners = self._orig(torch.cat([rows[..., :4], rows[..., w - 4:]], dim=3))  # (B, O, 8, 8)
+        for r0, c0 in ((0, 0), (0, w - 2), (h - 2, 0), (h - 2, w - 2)):
+            rr, cc = (0 if r0 == 0 else 6), (0 if c0 == 0 else 6)
+            out[:, :, r0:r0 + 2, c0:c0 + 2] = corners[:, :, rr:rr + 2, cc:cc + 2]
         return out
 
 
@@ -149,7 +190,8 @@ class _Encoder(nn.Module):
             if self.resize_to is not None:
                 x = F.interpolate(x, size=(self.resize_to, self.resize_to), mode="bilinear", align_corners=False)
             x = self.stem(x)
-        x = F.max_pool2d(F.relu_(x), kernel_size=3, stride=2, padding=1)
+        # relu and max commute (relu is monotone): pooling first rectifies a quarter of the pixels
+        x = F.relu_(F.max_pool2d(x, kernel_size=3, stride=2, padding=1))
         return self.blocks(x)
 
 
@@ -175,15 +217,32 @@ class _Segmentation(nn.Module):
         return self.conv1(F.relu_(self.conv3(x)))
 
 
-def _batch_first(layer: nn.Module, n: int) -> nn.Module:
-    """A batch-first ``nn.TransformerEncoder`` with ``layer``'s stack's weights."""
-    first: Any = layer.layers[0]  # type: ignore[index]
-    d, heads = first.self_attn.embed_dim, first.self_attn.num_heads
-    ff = first.linear1.out_features
-    new = nn.TransformerEncoder(nn.TransformerEncoderLayer(d, heads, ff, 0.0, batch_first=True), n,
-                                enable_nested_tensor=False)
-    new.load_state_dict(layer.state_dict(), strict=True)
-    return new.eval()
+class _TokenEncoder(nn.Module):
+    """A post-norm ReLU ``nn.TransformerEncoder`` stack, batch first, written out: one fused
+    q/k/v projection, ``scaled_dot_product_attention``, residual + LayerNorm, the feed-forward.
+    The same arithmetic as PyTorch's fused inference path (``torch._transformer_encoder_layer_fwd``,
+    which the batch-first module takes), about 10 % faster at batch 384 here
+    (benchmarks/bench_policy.py) and without the transposes of the sequence-first stack."""
+
+    def __init__(self, layer_stack: nn.Module) -> None:
+        super().__init__()
+        layers: Any = layer_stack.layers  # type: ignore[attr-defined]
+        first = layers[0]
+        if first.norm_first or first.activation is not F.relu:
+            raise ValueError("_TokenEncoder handles the post-norm ReLU encoder layer")
+        self.layers = copy.deepcopy(layers)
+        self.heads = first.self_attn.num_heads
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, n, d = x.shape
+        h = self.heads
+        for lay in self.layers:
+            sa = lay.self_attn
+            qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias).view(b, n, 3, h, d // h).permute(2, 0, 3, 1, 4)
+            a = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])  # (B, heads, n, d / heads)
+            x = lay.norm1(x + sa.out_proj(a.transpose(1, 2).reshape(b, n, d)))
+            x = lay.norm2(x + lay.linear2(F.relu_(lay.linear1(x))))
+        return x
 
 
 class _CachedDecoder(nn.Module):
@@ -202,36 +261,47 @@ class _CachedDecoder(nn.Module):
         self.pos = pos.detach().clone()  # (1, L, d)
         self.output = copy.deepcopy(output)
 
-    def _split(self, x: torch.Tensor) -> torch.Tensor:  # (B, n, d) -> (B, heads, n, d / heads)
-        b, n, _ = x.shape
-        return x.view(b, n, self.heads, self.d // self.heads).transpose(1, 2)
+    def _weights(self) -> list[tuple[torch.Tensor, ...]]:
+        """Per layer, the tensors one step reads, sliced once (a step is ~25 small ops at batch 1,
+        where a module call or a weight slice costs as much as the arithmetic)."""
+        d, out = self.d, []
+        for lay in self.layers:
+            sa, ca = lay.self_attn, lay.multihead_attn
+            out.append((sa.in_proj_weight, sa.in_proj_bias, sa.out_proj.weight, sa.out_proj.bias,
+                        ca.in_proj_weight[:d], ca.in_proj_bias[:d], ca.out_proj.weight, ca.out_proj.bias,
+                        lay.linear1.weight, lay.linear1.bias, lay.linear2.weight, lay.linear2.bias,
+                        lay.norm1.weight, lay.norm1.bias, lay.norm2.weight, lay.norm2.bias,
+                        lay.norm3.weight, lay.norm3.bias))
+        return out
 
     def forward(self, memory: torch.Tensor, steps: int) -> torch.Tensor:
-        b, d = memory.shape[0], self.d
+        b, d, h = memory.shape[0], self.d, self.heads
+        dh, eps = d // h, self.layers[0].norm1.eps
+        weights = self._weights()
         cross = []
         for lay in self.layers:  # the memory's keys and values, once per decision
             w, bias = lay.multihead_attn.in_proj_weight, lay.multihead_attn.in_proj_bias
-            kv = F.linear(memory, w[d:], bias[d:])
-            cross.append((self._split(kv[..., :d]), self._split(kv[..., d:])))
-        keys: list[list[torch.Tensor]] = [[] for _ in self.layers]
-        values: list[list[torch.Tensor]] = [[] for _ in self.layers]
+            kv = F.linear(memory, w[d:], bias[d:]).view(b, -1, 2, h, dh).permute(2, 0, 3, 1, 4)
+            cross.append((kv[0], kv[1]))
+        # self-attention keys and values of the decoded positions, written in place step by step
+        cache = [torch.empty(2, b, h, steps, dh, dtype=memory.dtype) for _ in self.layers]
         seq = torch.full((b, 1), BOS, dtype=torch.long)
         pad_mask: torch.Tensor | None = None  # (B, 1, 1, n) -inf at PAD keys, only once one is decoded
         for step in range(steps):
             x = self.embedding(seq[:, -1:]) + self.pos[:, step:step + 1]  # (B, 1, d)
-            for j, lay in enumerate(self.layers):
-                sa = lay.self_attn
-                qkv = F.linear(x, sa.in_proj_weight, sa.in_proj_bias)
-                keys[j].append(self._split(qkv[..., d:2 * d]))
-                values[j].append(self._split(qkv[..., 2 * d:]))
-                a = F.scaled_dot_product_attention(self._split(qkv[..., :d]), torch.cat(keys[j], dim=2),
-                                                   torch.cat(values[j], dim=2), attn_mask=pad_mask)
-                x = lay.norm1(x + sa.out_proj(a.transpose(1, 2).reshape(b, 1, d)))
-                ca = lay.multihead_attn
-                q = F.linear(x, ca.in_proj_weight[:d], ca.in_proj_bias[:d])
-                a = F.scaled_dot_product_attention(self._split(q), *cross[j])
-                x = lay.norm2(x + ca.out_proj(a.transpose(1, 2).reshape(b, 1, d)))
-                x = lay.norm3(x + lay.linear2(F.relu(lay.linear1(x))))
+            for j, (wi, bi, wo, bo, wq, bq, wco, bco, w1, b1, w2, b2, g1, e1, g2, e2, g3, e3) in enumerate(weights):
+                qkv = F.linear(x, wi, bi).view(b, 3, h, dh).transpose(0, 1)  # (3, B, heads, d / heads)
+                cache[j][:, :, :, step] = qkv[1:]
+                if step == 0:  # one key: the softmax is exactly 1, the attention is its value
+                    a = qkv[2]
+                else:
+                    a = F.scaled_dot_product_attention(qkv[0][:, :, None], cache[j][0, :, :, :step + 1],
+                                                       cache[j][1, :, :, :step + 1], attn_mask=pad_mask)
+                x = F.layer_norm(x + F.linear(a.reshape(b, 1, d), wo, bo), (d,), g1, e1, eps)
+                q = F.linear(x, wq, bq).view(b, 1, h, dh).transpose(1, 2)
+                a = F.scaled_dot_product_attention(q, *cross[j])
+                x = F.layer_norm(x + F.linear(a.transpose(1, 2).reshape(b, 1, d), wco, bco), (d,), g2, e2, eps)
+                x = F.layer_norm(x + F.linear(F.relu_(F.linear(x, w1, b1)), w2, b2), (d,), g3, e3, eps)
             # softmax before argmax as the released loop: ties after rounding resolve the same way
             nxt = self.output(x[:, 0]).softmax(dim=-1).argmax(dim=-1, keepdim=True)
             seq = torch.cat([seq, nxt], dim=1)
@@ -253,7 +323,7 @@ class FastPredictor(nn.Module):
         fusion = model.feature_fusion
         self.pos_embed = fusion.pos_embed.detach().clone()
         self.motion_encoder = copy.deepcopy(fusion.motion_encoder)
-        self.tf_encoder = _batch_first(fusion.tf_encoder, cfg.encoder_layers)
+        self.tf_encoder = _TokenEncoder(fusion.tf_encoder)
         cp = model.control_predict
         self.decoder = _CachedDecoder(cp.tf_decoder, cp.embedding, cp.pos_embed, cp.output)
         self.segmentation = _Segmentation(model)
