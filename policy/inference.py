@@ -217,6 +217,15 @@ class _Segmentation(nn.Module):
         return self.conv1(F.relu_(self.conv3(x)))
 
 
+def _post_norm_relu_layers(layer_stack: nn.Module, who: str) -> Any:
+    """A copy of a Transformer stack's layers, refused unless they are post-norm with ReLU (what
+    the written-out forward passes below compute)."""
+    layers: Any = layer_stack.layers  # type: ignore[attr-defined]
+    if layers[0].norm_first or layers[0].activation is not F.relu:
+        raise ValueError(f"{who} handles the post-norm ReLU layer")
+    return copy.deepcopy(layers)
+
+
 class _TokenEncoder(nn.Module):
     """A post-norm ReLU ``nn.TransformerEncoder`` stack, batch first, written out: one fused
     q/k/v projection, ``scaled_dot_product_attention``, residual + LayerNorm, the feed-forward.
@@ -226,12 +235,8 @@ class _TokenEncoder(nn.Module):
 
     def __init__(self, layer_stack: nn.Module) -> None:
         super().__init__()
-        layers: Any = layer_stack.layers  # type: ignore[attr-defined]
-        first = layers[0]
-        if first.norm_first or first.activation is not F.relu:
-            raise ValueError("_TokenEncoder handles the post-norm ReLU encoder layer")
-        self.layers = copy.deepcopy(layers)
-        self.heads = first.self_attn.num_heads
+        self.layers = _post_norm_relu_layers(layer_stack, "_TokenEncoder")
+        self.heads = self.layers[0].self_attn.num_heads
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         b, n, d = x.shape
@@ -250,13 +255,9 @@ class _CachedDecoder(nn.Module):
 
     def __init__(self, layer_stack: nn.Module, embedding: nn.Embedding, pos: torch.Tensor, output: nn.Linear) -> None:
         super().__init__()
-        layers: Any = layer_stack.layers  # type: ignore[attr-defined]
-        first = layers[0]
-        if first.norm_first or first.activation is not F.relu:
-            raise ValueError("_CachedDecoder handles the post-norm ReLU decoder layer")
-        self.layers = copy.deepcopy(layers)
-        self.heads = first.self_attn.num_heads
-        self.d = first.self_attn.embed_dim
+        self.layers = _post_norm_relu_layers(layer_stack, "_CachedDecoder")
+        self.heads = self.layers[0].self_attn.num_heads
+        self.d = self.layers[0].self_attn.embed_dim
         self.embedding = copy.deepcopy(embedding)
         self.pos = pos.detach().clone()  # (1, L, d)
         self.output = copy.deepcopy(output)
