@@ -134,7 +134,10 @@ def _episodes_to_samples(res, world, keep: np.ndarray, mcfg: ModelConfig) -> dic
 def make_expert(name: str):
     """The demonstrating/labelling expert by name (``EXPERTS``): "staged" (default), "perceivable"
     (the staged expert whose commands at a cusp and against the run's direction depend only on what
-    the policy perceives: ``ExpertConfig.go_at_cusp`` and ``wrong_way_throttle``) or "plan"."""
+    the policy perceives: ``ExpertConfig.go_at_cusp`` and ``wrong_way_throttle``), "perceivable-pre"
+    (that one, staging where the opposite row blocks the plain swing with a first arc toward the row
+    at a lower speed instead of falling back to the start-pose plan: ``fallback_pre_arc_deg``) or
+    "plan"."""
     from sim.expert import ExpertConfig, ExpertPolicy
     from sim.staged_expert import StagedExpert, StagedExpertConfig
 
@@ -142,12 +145,16 @@ def make_expert(name: str):
         return StagedExpert()
     if name == "perceivable":
         return StagedExpert(StagedExpertConfig(expert=ExpertConfig(go_at_cusp=True, wrong_way_throttle=True)))
+    if name == "perceivable-pre":
+        return StagedExpert(StagedExpertConfig(expert=ExpertConfig(go_at_cusp=True, wrong_way_throttle=True),
+                                               fallback_pre_arc_deg=PRE_ARC_FALLBACK_DEG))
     if name == "plan":
         return ExpertPolicy()
     raise ValueError(f"expert must be one of {', '.join(EXPERTS)}, not {name!r}")
 
 
-EXPERTS = ("staged", "perceivable", "plan")
+EXPERTS = ("staged", "perceivable", "perceivable-pre", "plan")
+PRE_ARC_FALLBACK_DEG = (10.0, 20.0, 30.0)  # "perceivable-pre": the first arc toward the row [deg]
 
 
 def generate(out_dir: Path, cfg: DataConfig | None = None, *, progress: bool = True) -> dict[str, object]:

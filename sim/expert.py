@@ -122,6 +122,10 @@ class ExpertPolicy:
         self.idx[i] = 0
         self.finished[i] = False
 
+    def _v_forward(self, lanes: np.ndarray) -> np.ndarray | float:
+        """Cruise speed of the forward runs of `lanes` [m/s]."""
+        return self.cfg.v_forward_mps
+
     # -- tracking ------------------------------------------------------------------------
     def act(self, obs: Observation, lanes: np.ndarray) -> np.ndarray:
         c, p = self.cfg, self.p
@@ -168,7 +172,7 @@ class ExpertPolicy:
                          pk - c.k_lat_per_m2 * e_lat + c.k_yaw_per_m * e_yaw)
         steer = np.clip(np.arctan(p.wheelbase_m * kappa) / math.radians(p.max_steer_deg),
                         -1.0, 1.0)
-        v_cruise = np.where(pdir > 0, c.v_forward_mps, c.v_reverse_mps)
+        v_cruise = np.where(pdir > 0, self._v_forward(li), c.v_reverse_mps)
         v_ref = np.minimum(v_cruise, np.maximum(
             c.v_min_mps, np.sqrt(2 * c.decel_plan_mps2 * np.maximum(d_rem - 0.05, 0.0))))
         stop = at_end | self.finished[li]

@@ -86,6 +86,13 @@ class StagedExpertConfig:
     # hit a parked car in 2 of the 96 evaluation poses (8 of 384); without it every evaluation
     # attempt parks and the poses with no such staging fall back to the start-pose plan.
     pre_arc_deg: tuple[float, ...] = (0.0,)
+    # ... and only where none of those is collision-free (the opposite row occupied beside the
+    # slot): the swing after a first arc toward the row of this much [deg]
+    fallback_pre_arc_deg: tuple[float, ...] = ()
+    fallback_margins_m: tuple[float, ...] = ()  # their collision margins; () = the planner's
+    # forward cruise speed through such a staging pose: the expert's 1.6 m/s lags at the
+    # inflection between the two arcs
+    fallback_v_forward_mps: float = 1.0
     nominal_arc_m: float = 2.5  # preferred arc start past the slot [m]
     stage_radii_m: tuple[float, ...] = (4.0, 3.3)  # the manoeuvre's arcs, large first
     expert: ExpertConfig = field(default_factory=ExpertConfig)
@@ -140,21 +147,25 @@ class StagedExpert(ExpertPolicy):
         # preference, not cost: the gentlest swing (smallest turn, larger radius) starting nearest
         # nominal_arc_m past the slot — so most layouts of a slot share one manoeuvre and the
         # policy can tell from the BEV where the others differ
-        order = sorted(((pre, dyaw, radius, a_m) for pre in self.staged.pre_arc_deg for dyaw in self.staged.arc_deg
-                        for radius in self.staged.stage_radii_m for a_m in self.staged.arc_starts_m),
-                       key=lambda t: (t[0] + t[1], -t[2], abs(t[3] - self.staged.nominal_arc_m), t[3]))
-        for margin in pc.margins_m:
-            for pre, dyaw, radius, a_m in order:
-                y0 = gy + travel * a_m - half_wb * math.sin(yaw_a)
-                st = _Stage((0.0, 0.0, 0.0), x_line, y0, radius, math.radians(pre + dyaw), sgn, travel,
-                            math.radians(pre))
-                arc = self._line_arc(st, (x_line, y0, yaw_a))
-                st = dataclasses.replace(st, pose=(float(arc.x[-1]), float(arc.y[-1]), float(arc.yaw[-1])))
-                b = _rs(st.pose, goal, radius, pc.step_m)
-                if b.cusps or b.direction[-1] > 0 or not _approach_ok(b, gx, half_wb):
-                    continue
-                if _collision_free(_concat(self._line_arc(st, app), b), obs, self.p, margin, lot):
-                    return st
+        def order(pres: tuple[float, ...]) -> list[tuple[float, float, float, float]]:
+            return sorted(((pre, dyaw, radius, a_m) for pre in pres for dyaw in self.staged.arc_deg
+                           for radius in self.staged.stage_radii_m for a_m in self.staged.arc_starts_m),
+                          key=lambda t: (t[0] + t[1], -t[2], abs(t[3] - self.staged.nominal_arc_m), t[3]))
+
+        for pres, margins in ((self.staged.pre_arc_deg, pc.margins_m),
+                              (self.staged.fallback_pre_arc_deg, self.staged.fallback_margins_m or pc.margins_m)):
+            for margin in margins:
+                for pre, dyaw, radius, a_m in order(pres):
+                    y0 = gy + travel * a_m - half_wb * math.sin(yaw_a)
+                    st = _Stage((0.0, 0.0, 0.0), x_line, y0, radius, math.radians(pre + dyaw), sgn, travel,
+                                math.radians(pre))
+                    arc = self._line_arc(st, (x_line, y0, yaw_a))
+                    st = dataclasses.replace(st, pose=(float(arc.x[-1]), float(arc.y[-1]), float(arc.yaw[-1])))
+                    b = _rs(st.pose, goal, radius, pc.step_m)
+                    if b.cusps or b.direction[-1] > 0 or not _approach_ok(b, gx, half_wb):
+                        continue
+                    if _collision_free(_concat(self._line_arc(st, app), b), obs, self.p, margin, lot):
+                        return st
         return None
 
     def _line_arc(self, st: _Stage, start: tuple[float, float, float]) -> Path:
@@ -195,6 +206,10 @@ class StagedExpert(ExpertPolicy):
         return None
 
     # -- ExpertPolicy hooks ---------------------------------------------------------------------
+    def _v_forward(self, lanes: np.ndarray) -> np.ndarray | float:
+        slow = np.array([(st := self.stage.get(int(i))) is not None and st.pre_rad > 0 for i in lanes], dtype=bool)
+        return np.where(slow, self.staged.fallback_v_forward_mps, self.cfg.v_forward_mps)
+
     def _plan(self, world: BatchWorld, i: int) -> Path:
         self.stage[i] = self._stage(world, i)
         x0, y0, yaw0 = (float(v) for v in world.start[i])

@@ -186,3 +186,18 @@ def test_epoch_indices_repeat_the_dagger_shards_and_the_standing_starts() -> Non
     both = np.bincount(_epoch_indices(ds, TrainConfig(dagger_repeat=1, start_repeat=1, start_samples=1)),
                        minlength=8)
     assert both.tolist() == [2, 1, 1, 2, 1, 3, 2, 3]
+
+
+def test_experts_by_name() -> None:
+    from policy.data import EXPERTS, PRE_ARC_FALLBACK_DEG, make_expert
+    from sim.expert import ExpertPolicy
+    from sim.staged_expert import StagedExpert
+
+    assert EXPERTS == ("staged", "perceivable", "perceivable-pre", "plan")
+    pre, perc = make_expert("perceivable-pre"), make_expert("perceivable")
+    assert isinstance(pre, StagedExpert) and pre.staged.fallback_pre_arc_deg == PRE_ARC_FALLBACK_DEG
+    assert perc.staged.fallback_pre_arc_deg == ()  # the shipped weights' labeller is unchanged
+    assert pre.cfg.go_at_cusp and pre.cfg.wrong_way_throttle
+    assert type(make_expert("plan")) is ExpertPolicy
+    with pytest.raises(ValueError, match="perceivable-pre"):
+        make_expert("nope")

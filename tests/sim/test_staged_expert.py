@@ -66,3 +66,51 @@ def test_pushed_off_its_path_it_replans_and_still_parks():
     assert int(res.judge.outcome[0]) == Outcome.TARGET_SUCCESS
     yaw_deg = math.degrees(float(res.final["yaw"][0]))
     assert abs(abs((yaw_deg + 180.0) % 360.0 - 180.0) - 180.0) < 10.0  # rear-in: nose to the aisle (-x)
+
+
+def _blocked_swing_attempts():
+    """Seed 0's first-round attempts at 3-1 and 3-5 from poses 0-1: the opposite row's parked cars
+    block every plain swing away from the row (docs/policy.md)."""
+    from sim.protocol import protocol
+
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    atts = [a for a in protocol(lot, 1, 0) if a.slot_id in ("3-1", "3-5") and a.pose in (0, 1)]
+    return lot, atts
+
+
+def test_where_the_opposite_row_blocks_the_swing_the_pre_arc_stage_takes_over():
+    from sim.expert import ExpertConfig
+    from sim.staged_expert import StagedExpertConfig
+
+    lot, atts = _blocked_swing_attempts()
+    world = BatchWorld.build(lot, atts)
+    plain = StagedExpert()
+    plain.reset(world, np.arange(world.n))
+    assert all(plain.stage[i] is None for i in range(world.n))  # the start-pose fall-back
+    cfg = StagedExpertConfig(expert=ExpertConfig(go_at_cusp=True, wrong_way_throttle=True),
+                             fallback_pre_arc_deg=(10.0, 20.0, 30.0))
+    pre = StagedExpert(cfg)
+    res = run_batch(world, pre, record_traj=True)
+    for i in range(world.n):
+        st = pre.stage[i]
+        assert st is not None and math.radians(10.0) <= st.pre_rad <= math.radians(30.0) + 1e-9
+        assert len(_cusps(pre, world, i)) == 1  # forward, one cusp at the staging pose, reverse in
+    assert [int(o) for o in res.judge.outcome] == [Outcome.TARGET_SUCCESS] * world.n
+    # the forward run through such a stage cruises at the fall-back speed, not the expert's 1.6 m/s
+    xy = np.asarray(res.traj)[:, :, :2]
+    speed_mps = np.hypot(*np.moveaxis(np.diff(xy, axis=0), -1, 0)) * 30.0  # 30 Hz ticks
+    assert float(speed_mps.max()) < cfg.fallback_v_forward_mps + 0.25 < cfg.expert.v_forward_mps
+
+
+def test_where_the_plain_swing_is_free_the_fallback_changes_nothing():
+    from sim.staged_expert import StagedExpertConfig
+
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    idx = lot.slot_ids.index("2-3")
+    gy = float(lot.slot_xy_m[idx][1])
+    world = BatchWorld.build(lot, [Attempt(0, 0, idx, "2-3", 0, 1, lot.aisle_x_m, gy - 3.0, 90.0)])
+    a, b = StagedExpert(), StagedExpert(StagedExpertConfig(fallback_pre_arc_deg=(10.0, 20.0, 30.0)))
+    a.reset(world, np.arange(1))
+    b.reset(world, np.arange(1))
+    assert a.stage[0] == b.stage[0] and a.stage[0] is not None and a.stage[0].pre_rad == 0.0
+    assert np.array_equal(a.paths[0].x, b.paths[0].x)
