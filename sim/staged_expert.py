@@ -15,6 +15,10 @@ DAgger labels from a plan the car is metres away from are poor. Here:
   attempt at a slot reverses at the same place;
 * the plan is start -> staging pose -> slot (the planner's rules: collision margins large first,
   the approach rule of the released supervisor), the full planner only where that is infeasible;
+* where the opposite row's parked cars block every plain swing (the narrow end slots, 72 of the
+  384 evaluation poses), ``fallback_pre_arc_deg`` (off by default) tries a swing after a first arc
+  toward the row instead of the full planner, driven at ``fallback_v_forward_mps`` (at the
+  expert's 1.6 m/s the lag at the inflection between the arcs hit a parked car in 20 of those 72);
 * when the tracked pose is more than ``replan_lat_m`` or ``replan_yaw_deg`` off the path (the
   states DAgger visits), the expert re-plans from where the car is: through the staging pose while
   on the first run, straight into the slot after it (staging pose as fall-back); where neither is
