@@ -3,7 +3,8 @@
   pss-policy gen-data [--out DIR] [--train-rounds 4] [--val-rounds 1] [--samples 6] [--seed 1000]
                       [--expert staged|perceivable|perceivable-pre|plan]
   pss-policy train    [--data DIR] [--out DIR] [--epochs 8] [--batch 32] [--resume]
-  pss-policy dagger   [--data DIR] [--checkpoint FILE] [--out DIR] [--rounds 1] [--expert staged|perceivable|perceivable-pre|plan]
+  pss-policy dagger   [--data DIR] [--checkpoint FILE] [--out DIR] [--rounds 1]
+                      [--expert staged|perceivable|perceivable-pre|plan]
   pss-policy ship     --from DIR/best.safetensors [--to policy/weights/bev_small.safetensors]
   pss-policy info     [--model bev_small|e2e_parking] [--checkpoint FILE]
 
