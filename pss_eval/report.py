@@ -25,11 +25,16 @@ __all__ = ["build_summary", "comparisons", "write_report"]
 PAPER_TABLE_COLUMNS = COLUMNS  # TSR TFR NTSR NTFR CR OR TR APE AOE APT AIT (the paper's Table)
 
 
+def _sig(v: Any) -> Any:
+    """A p-value to 6 significant digits: rounding to 6 decimals would write 1.3e-7 as 0."""
+    return float(f"{float(v):.6g}") if isinstance(v, float | np.floating) else v
+
+
 def _num(v: Any, nd: int = 6) -> Any:
     if isinstance(v, float):
         return None if math.isnan(v) else round(v, nd)
     if isinstance(v, dict):
-        return {k: _num(x, nd) for k, x in v.items()}
+        return {k: _sig(x) if k == "p_value" else _num(x, nd) for k, x in v.items()}
     if isinstance(v, list | tuple):
         return [_num(x, nd) for x in v]
     if isinstance(v, np.floating):

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 
-from pss_eval.report import _apt, _pooled, _succ
+from pss_eval.report import _apt, _num, _pooled, _succ
+from pss_eval.stats import mcnemar_exact
 from sim.judge import Outcome
 from sim.metrics import AttemptRecord
 
@@ -37,3 +38,13 @@ def test_an_undefined_reference_mean_is_nan_while_the_summary_is_built() -> None
     assert _apt(nan_avg) == 21.0
     assert _succ(nan_avg, "APT", 2) == "21.00*"
     assert _apt({"avg": {"APT": 19.5}, "pooled": {"APT": 21.0}}) == 19.5
+
+
+def test_summary_keeps_small_p_values() -> None:
+    """The summary rounds to 6 decimals, but a McNemar p of 2 / 31 discordant pairs is ~1e-7:
+    it must keep its significant digits instead of becoming 0."""
+    p = mcnemar_exact(2, 31)
+    assert 0.0 < p < 1e-6
+    doc = _num({"mcnemar": [{"p_value": p, "rate": 57.81249999}]})
+    assert doc["mcnemar"][0]["p_value"] == float(f"{p:.6g}") > 0.0
+    assert doc["mcnemar"][0]["rate"] == 57.8125
