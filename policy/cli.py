@@ -126,7 +126,7 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
                        rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed,
                        attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
                        threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr,
-                       dagger_repeat=args.dagger_repeat, beta=args.beta)
+                       dagger_repeat=args.dagger_repeat, beta=args.beta, collect_only=args.collect_only)
     if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
                                                                          and args.max_steps < 1):
         raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
@@ -235,6 +235,9 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--beta", type=float, default=0.0,
                    help="probability that a rollout decision is the expert's instead of the policy's (the "
                         "DAgger mixture; the label is the expert's either way)")
+    d.add_argument("--collect-only", action="store_true",
+                   help="add the rounds' shards, every one driven by --checkpoint on new layouts, and do not "
+                        "fine-tune (consolidate later with `train` on OUT/data)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     s = sub.add_parser("ship", help="copy a trained checkpoint into the package", formatter_class=fmt)

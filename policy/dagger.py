@@ -54,6 +54,7 @@ class DaggerConfig:
     lr: float = 7.5e-5  # the fine-tune's Adam learning rate (the paper's by default)
     dagger_repeat: int = 0  # extra passes per epoch over the DAgger shards (policy.train.TrainConfig)
     beta: float = 0.0  # probability that a rollout decision is the expert's (Ross et al. 2011's mixture)
+    collect_only: bool = False  # add the rounds' shards, all driven by `checkpoint`, without fine-tuning
 
 
 class _Labelled:
@@ -170,6 +171,12 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                                    "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})
         manifest["samples"]["train"] = int(manifest["samples"]["train"]) + int(fut.shape[0])
         (data_out / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        if cfg.collect_only:  # the next round drives the same weights on new layouts
+            history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
+                            "val": None, "checkpoint": checkpoint})
+            previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
+                                           indent=2) + "\n")
+            continue
         run_dir = out / f"iter{it:02d}"
         summary = train(TrainConfig(data=str(data_out), out=str(run_dir), epochs=cfg.epochs, batch=cfg.batch,
                                     val_batches=60, init=checkpoint, seed=cfg.seed + it,

@@ -113,6 +113,17 @@ def test_dagger_iteration_adds_the_policys_own_states(tmp_path) -> None:
     man = json.loads((tmp_path / "dg" / "data" / "manifest.json").read_text())
     assert any(s["file"].startswith("train-dagger") for s in man["shards"])
     load_model(res["final"])
+    # continuing in the same folder, collect-only: one more shard numbered on, driven by the given
+    # weights, no fine-tune
+    more = dagger(DaggerConfig(data=str(tmp_path / "dg" / "data"), checkpoint=str(DEFAULT_CHECKPOINT),
+                               out=str(tmp_path / "dg"), attempts_per_slot=1, collect_only=True), progress=False)
+    assert [h["iteration"] for h in more["history"]] == [0, 1]
+    assert more["final"] == str(DEFAULT_CHECKPOINT) and more["history"][1]["val"] is None
+    assert not (tmp_path / "dg" / "iter01").exists()
+    man2 = json.loads((tmp_path / "dg" / "data" / "manifest.json").read_text())
+    new = [s for s in man2["shards"] if s not in man["shards"]]
+    assert [s["file"] for s in new] == ["train-dagger01.npz"]
+    assert man2["samples"]["train"] == man["samples"]["train"] + more["history"][1]["new_samples"]
 
 
 def test_target_modes_feed_different_points_and_unknown_is_an_error() -> None:
