@@ -27,7 +27,9 @@ PAPER_TABLE_COLUMNS = COLUMNS  # TSR TFR NTSR NTFR CR OR TR APE AOE APT AIT (the
 
 def _sig(v: Any) -> Any:
     """A p-value to 6 significant digits: rounding to 6 decimals would write 1.3e-7 as 0."""
-    return float(f"{float(v):.6g}") if isinstance(v, float | np.floating) else v
+    if not isinstance(v, float | np.floating):
+        return v
+    return None if math.isnan(v) else float(f"{float(v):.6g}")
 
 
 def _num(v: Any, nd: int = 6) -> Any:
