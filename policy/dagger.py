@@ -171,23 +171,19 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                                    "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})
         manifest["samples"]["train"] = int(manifest["samples"]["train"]) + int(fut.shape[0])
         (data_out / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-        if cfg.collect_only:  # the next round drives the same weights on new layouts
-            history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
-                            "val": None, "checkpoint": checkpoint})
-            previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
-                                           indent=2) + "\n")
-            continue
-        run_dir = out / f"iter{it:02d}"
-        summary = train(TrainConfig(data=str(data_out), out=str(run_dir), epochs=cfg.epochs, batch=cfg.batch,
+        val = None  # collect-only: no fine-tune, the next round drives the same weights on new layouts
+        if not cfg.collect_only:
+            run_dir = out / f"iter{it:02d}"
+            val = train(TrainConfig(data=str(data_out), out=str(run_dir), epochs=cfg.epochs, batch=cfg.batch,
                                     val_batches=60, init=checkpoint, seed=cfg.seed + it,
                                     max_steps_per_epoch=cfg.max_steps_per_epoch, hint_jitter_m=cfg.hint_jitter_m,
                                     start_repeat=cfg.start_repeat, threads=cfg.threads,
                                     hint_jitter_p=cfg.hint_jitter_p, lr=cfg.lr,
                                     dagger_repeat=cfg.dagger_repeat),
-                        progress=progress)
-        checkpoint = str(run_dir / "best.safetensors")
+                        progress=progress)["val"]
+            checkpoint = str(run_dir / "best.safetensors")
         history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
-                        "val": summary["val"], "checkpoint": checkpoint})
+                        "val": val, "checkpoint": checkpoint})
         # written after every iteration, so an interrupted run keeps its history
         previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
                                        indent=2) + "\n")

@@ -63,6 +63,7 @@ class _Stage:
     sgn: float  # +1: turning away from the row is a left turn
     travel: float  # +1 toward +y
     pre_rad: float = 0.0  # a first arc toward the row (room for the swing in a narrow aisle)
+    fallback: bool = False  # found by the fallback_pre_arc_deg pass: driven at fallback_v_forward_mps
 
 
 @dataclass(frozen=True)
@@ -156,13 +157,14 @@ class StagedExpert(ExpertPolicy):
                            for radius in self.staged.stage_radii_m for a_m in self.staged.arc_starts_m),
                           key=lambda t: (t[0] + t[1], -t[2], abs(t[3] - self.staged.nominal_arc_m), t[3]))
 
-        for pres, margins in ((self.staged.pre_arc_deg, pc.margins_m),
-                              (self.staged.fallback_pre_arc_deg, self.staged.fallback_margins_m or pc.margins_m)):
+        for fallback, pres, margins in (
+                (False, self.staged.pre_arc_deg, pc.margins_m),
+                (True, self.staged.fallback_pre_arc_deg, self.staged.fallback_margins_m or pc.margins_m)):
             for margin in margins:
                 for pre, dyaw, radius, a_m in order(pres):
                     y0 = gy + travel * a_m - half_wb * math.sin(yaw_a)
                     st = _Stage((0.0, 0.0, 0.0), x_line, y0, radius, math.radians(pre + dyaw), sgn, travel,
-                                math.radians(pre))
+                                math.radians(pre), fallback)
                     arc = self._line_arc(st, (x_line, y0, yaw_a))
                     st = dataclasses.replace(st, pose=(float(arc.x[-1]), float(arc.y[-1]), float(arc.yaw[-1])))
                     b = _rs(st.pose, goal, radius, pc.step_m)
@@ -211,7 +213,7 @@ class StagedExpert(ExpertPolicy):
 
     # -- ExpertPolicy hooks ---------------------------------------------------------------------
     def _v_forward(self, lanes: np.ndarray) -> np.ndarray | float:
-        slow = np.array([(st := self.stage.get(int(i))) is not None and st.pre_rad > 0 for i in lanes], dtype=bool)
+        slow = np.array([(st := self.stage.get(int(i))) is not None and st.fallback for i in lanes], dtype=bool)
         return np.where(slow, self.staged.fallback_v_forward_mps, self.cfg.v_forward_mps)
 
     def _plan(self, world: BatchWorld, i: int) -> Path:
