@@ -5,6 +5,7 @@
   pss-policy train    [--data DIR] [--out DIR] [--epochs 8] [--batch 32] [--resume]
   pss-policy dagger   [--data DIR] [--checkpoint FILE] [--out DIR] [--rounds 1]
                       [--expert staged|perceivable|perceivable-pre|plan]
+  pss-policy select   [--checkpoints shipped FILE ...] [--seeds 1-5] [--out DIR]
   pss-policy ship     --from DIR/best.safetensors [--to policy/weights/bev_small.safetensors]
   pss-policy info     [--model bev_small|e2e_parking] [--checkpoint FILE]
 
@@ -75,7 +76,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if not (Path(args.data) / "manifest.json").is_file():
         raise UsageError(f"--data {args.data}: no manifest.json (run `pss-policy gen-data` first)")
     for opt, value in (("--epochs", args.epochs), ("--batch", args.batch), ("--threads", args.threads),
-                       ("--val-batches", args.val_batches), ("--max-steps", args.max_steps)):
+                       ("--val-batches", args.val_batches), ("--max-steps", args.max_steps),
+                       ("--snapshot-every", args.snapshot_every)):
         at_least(opt, value, 1)
     for opt, value in (("--seed", args.seed), ("--start-repeat", args.start_repeat),
                        ("--dagger-repeat", args.dagger_repeat)):
@@ -94,7 +96,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       lr=args.lr, seed=args.seed, threads=args.threads, val_batches=args.val_batches,
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
                       start_repeat=args.start_repeat, hint_jitter_p=args.hint_jitter_p,
-                      dagger_repeat=args.dagger_repeat,
+                      dagger_repeat=args.dagger_repeat, snapshot_every=args.snapshot_every,
                       train_only=tuple(args.train_only) if args.train_only else None,
                       distill_from=args.distill_from)
     try:
@@ -133,6 +135,52 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
     _load_checkpoint(args.checkpoint, "--checkpoint")  # a file that does not load is a usage error, now
     summary = dagger(cfg, progress=not args.quiet)
     print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _seed_list(text: str) -> tuple[int, ...]:
+    """'1-5' or '1,3,6-10' -> layout seeds, in order, without repeats; a usage error otherwise."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise UsageError(f"--seeds {text!r}: use integers and ranges such as 1-5 or 1,3,6-10") from None
+        if a < 0 or b < a:
+            raise UsageError(f"--seeds {text!r}: {part!r} is not a non-negative increasing range")
+        seeds.extend(s for s in range(a, b + 1) if s not in seeds)
+    if 0 in seeds:
+        raise UsageError("--seeds: 0 is the reported protocol's layout set; never select on it")
+    return tuple(seeds)
+
+
+def _cmd_select(args: argparse.Namespace) -> int:
+    from policy.select import SelectConfig, select
+    from policy.sim_policy import DEFAULT_CHECKPOINT
+
+    seeds = _seed_list(args.seeds)
+    at_least("--tasks", args.tasks, 1)
+    at_least("--attempts-per-slot", args.attempts_per_slot, 2)
+    at_least("--threads", args.threads, 1)
+    cks = tuple(str(DEFAULT_CHECKPOINT) if c == "shipped" else c for c in args.checkpoints)
+    for c in cks:
+        _load_checkpoint(c, "--checkpoints")
+    out = _out_dir(args.out)
+    cfg = SelectConfig(checkpoints=cks, seeds=seeds, tasks=args.tasks, attempts_per_slot=args.attempts_per_slot,
+                       threads=args.threads)
+    summaries = select(cfg, out, progress=not args.quiet)
+    print(f"{'checkpoint':<48} {'TSR %':>6} {'95 % CI':>13} {'seed sd':>7} {'min':>5} {'blocked':>7} "
+          f"{'open':>5}  vs first (only this / only first, McNemar p)")
+    for s in summaries:
+        lo, hi = s["TSR_wilson95"]  # type: ignore[misc]
+        vs = s.get("vs_baseline")
+        cmp = "" if vs is None else f"{vs['only_this']} / {vs['only_baseline']}, p = {vs['mcnemar_p']:.2g}"  # type: ignore[index]
+        print(f"{str(s['checkpoint'])[-48:]:<48} {s['TSR']:>6.1f} {f'[{lo:.1f}, {hi:.1f}]':>13} "
+              f"{s['TSR_seed_std']:>7.1f} {s['TSR_min_seed']:>5.1f} {s['TSR_blocked']:>7.1f} "
+              f"{s['TSR_open']:>5.1f}  {cmp}")
+    print("per seed: " + "; ".join(f"{s['checkpoint']}: {s['TSR_per_seed']}" for s in summaries))
+    print(f"wrote {out}/select.csv, attempts.csv, select.json, select.png")
     return 0
 
 
@@ -194,6 +242,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     t.add_argument("--val-batches", type=int, default=60, help="validation batches of 64 per epoch")
     t.add_argument("--max-steps", type=int, default=None, help="cap the steps per epoch (smoke runs)")
+    t.add_argument("--snapshot-every", type=int, default=None, metavar="N",
+                   help="also write the weights every N steps to OUT/snapshots/ (closed-loop selection)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     t.add_argument("--init", default=None, help="start from these weights (safetensors) instead of the init")
     t.add_argument("--start-repeat", type=int, default=0,
@@ -240,6 +290,17 @@ def _parser() -> argparse.ArgumentParser:
                         "fine-tune (consolidate later with `train` on OUT/data)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
+    c = sub.add_parser("select", help="checkpoints side by side, closed loop, on layout sets other than seed 0",
+                       formatter_class=fmt)
+    c.add_argument("--checkpoints", nargs="+", default=["shipped"], metavar="FILE",
+                   help="safetensors weights; 'shipped' is the packaged file; the first is the baseline")
+    c.add_argument("--seeds", default="1-5", help="layout sets, e.g. 1-5 or 1,3,6-10 (never 0)")
+    c.add_argument("--out", default="out/select", help="select.csv, attempts.csv, select.json, select.png")
+    c.add_argument("--tasks", type=int, default=None, help="first N target slots only (smoke runs)")
+    c.add_argument("--attempts-per-slot", type=int, default=None, help="start poses per slot (default: 6)")
+    c.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=_cmd_select)
     s = sub.add_parser("ship", help="copy a trained checkpoint into the package", formatter_class=fmt)
     s.add_argument("--from", dest="src", required=True, help="a best.safetensors")
     s.add_argument("--to", default=str(Path(__file__).resolve().parent / "weights" / "bev_small.safetensors"))

@@ -10,7 +10,10 @@
   segmentation CE; the sum is ``val_loss``, the checkpoint monitor;
 * ``last.pt`` (model, optimiser, schedule, RNG states, epoch) after every epoch for ``--resume``;
   ``best.safetensors`` (+ ``best.json``: config, epoch, losses) whenever val_loss improves;
-  ``log.jsonl`` and ``loss_curves.png``.
+  ``log.jsonl`` and ``loss_curves.png``;
+* beyond the reference, ``snapshots/step{N:06d}.safetensors`` every ``snapshot_every`` steps:
+  closed-loop success does not follow the validation loss (docs/policy.md), so candidates along
+  one run are judged closed loop (``pss-policy select``).
 """
 
 from __future__ import annotations
@@ -70,6 +73,16 @@ class TrainConfig:
     # the same hints) instead of the CE against the expert's tokens, so the control stays the
     # teacher's while the segmentation CE moves the shared encoder. None: the expert's tokens.
     distill_from: str | None = None
+    # also write the weights every snapshot_every optimiser steps to OUT/snapshots/stepNNNNNN.safetensors
+    # (closed-loop selection along one run; the validation loss does not rank candidates). None: off.
+    snapshot_every: int | None = None
+
+
+def _save_weights(model: ParkingModel, path: Path, mcfg_json: str, **meta: str) -> None:
+    from safetensors.torch import save_file
+
+    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(path),
+              metadata={"config": mcfg_json, **meta})
 
 
 def batch_tensors(ds: Dataset, idx: np.ndarray, noise_rng: np.random.Generator | None) -> dict[str, torch.Tensor]:
@@ -217,8 +230,6 @@ def evaluate_val(model: ParkingModel, val: Dataset, cfg: TrainConfig) -> dict[st
 
 def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> dict[str, object]:
     """Train, checkpoint, log; returns the summary written to ``best.json``."""
-    from safetensors.torch import save_file
-
     torch.set_num_threads(cfg.threads)
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -280,6 +291,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             res["loss"].backward()
             opt.step()
             step += 1
+            if cfg.snapshot_every is not None and step % cfg.snapshot_every == 0:
+                (out / "snapshots").mkdir(exist_ok=True)
+                _save_weights(model, out / "snapshots" / f"step{step:06d}.safetensors",
+                              json.dumps(mcfg.to_dict()), epoch=str(epoch + 1), step=str(step))
             for k in ("control", "seg"):
                 v = float(res[k].detach()) if isinstance(res[k], torch.Tensor) else float(res[k])
                 run[k] = 0.98 * run.get(k, v) + 0.02 * v
@@ -297,8 +312,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                    "val": val, "train_samples": len(train_ds), "val_samples": len(val_ds)}
         if val["val_loss"] < best:
             best = val["val_loss"]
-            save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(out / "best.safetensors"),
-                      metadata={"config": json.dumps(mcfg.to_dict()), "epoch": str(epoch + 1)})
+            _save_weights(model, out / "best.safetensors", json.dumps(mcfg.to_dict()), epoch=str(epoch + 1))
             (out / "best.json").write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n")
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                     "rng": _rng_state(), "epoch": epoch, "step": step, "best": best, "log": log}, out / "last.pt")

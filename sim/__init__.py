@@ -4,6 +4,7 @@ Modules: `world` (lot map + per-seed layout), `vehicle` (bicycle + longitudinal 
 `geometry` (oriented-rectangle SAT), `judge` (reference section 4), `protocol` (targets,
 poses, seeds), `batch`/`runner` (vectorised closed loop), `shield` (PSS runtime adapter),
 `metrics` (TSR..AIT and CSVs), `evaluate` (driver), `planner`/`expert` (rear-in expert),
+`staged_expert` (the policy's demonstrator), `layout_features` (what a layout asks of a policy),
 `bev` (semantic raster), `env` (gymnasium), `record`, `plots`, `cli`.
 """
 

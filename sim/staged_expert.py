@@ -125,6 +125,13 @@ class StagedExpert(ExpertPolicy):
         gyaw = math.pi if row_side > 0 else 0.0
         return (gx - half_wb * math.cos(gyaw), gy - half_wb * math.sin(gyaw), gyaw), gx, row_side
 
+    def staging_pose(self, world: BatchWorld, i: int) -> tuple[float, float, float] | None:
+        """Lane ``i``'s staging pose (rear axle x, y [m], yaw [rad]) as this configuration finds it
+        (cached per slot, travel direction and layout), or None where every swing is blocked and the
+        expert falls back to the start-pose plan."""
+        st = self._stage(world, i)
+        return None if st is None else st.pose
+
     def _stage(self, world: BatchWorld, i: int) -> _Stage | None:
         a, lot = world.attempts[i], world.lot
         travel = 1.0 if math.sin(float(world.start[i][2])) > 0 else -1.0  # +1: toward +y

@@ -118,6 +118,27 @@ def test_train_only_moves_the_named_modules_and_nothing_else(tiny_data: Path, tm
     assert "segmentation_head.up_conv3.weight" in moved
 
 
+def test_snapshots_every_n_steps_hold_the_weights_of_that_step(tiny_data: Path, tmp_path: Path) -> None:
+    """--snapshot-every 3 over 7 steps: steps 3 and 6, distinct weights, and a run stopped at step 6
+    ends with exactly the step-6 snapshot's tensors (same seed, same batches)."""
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    common = dict(data=str(tiny_data), epochs=1, batch=16, lr=1e-3, val_batches=1)
+    train(TrainConfig(out=str(tmp_path / "snap"), max_steps_per_epoch=7, snapshot_every=3, **common),
+          progress=False)
+    snaps = sorted(p.name for p in (tmp_path / "snap" / "snapshots").iterdir())
+    assert snaps == ["step000003.safetensors", "step000006.safetensors"]
+    s3, s6 = (load_file(str(tmp_path / "snap" / "snapshots" / n)) for n in snaps)
+    assert any(not torch.equal(s3[k], s6[k]) for k in s3)
+    with safe_open(str(tmp_path / "snap" / "snapshots" / snaps[1]), "pt") as fh:
+        assert fh.metadata()["step"] == "6" and json.loads(fh.metadata()["config"])["d_model"] > 0
+    train(TrainConfig(out=str(tmp_path / "six"), max_steps_per_epoch=6, **common), progress=False)
+    end6 = load_file(str(tmp_path / "six" / "best.safetensors"))
+    assert all(torch.equal(s6[k], end6[k]) for k in end6)
+    assert not (tmp_path / "six" / "snapshots").exists()
+
+
 def test_train_only_unknown_prefix_is_an_error(tiny_data: Path, tmp_path: Path) -> None:
     cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "x"), epochs=1, max_steps_per_epoch=1,
                       train_only=("no_such_module",))
