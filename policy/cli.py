@@ -80,7 +80,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                        ("--snapshot-every", args.snapshot_every)):
         at_least(opt, value, 1)
     for opt, value in (("--seed", args.seed), ("--start-repeat", args.start_repeat),
-                       ("--dagger-repeat", args.dagger_repeat)):
+                       ("--dagger-repeat", args.dagger_repeat), ("--warmup-steps", args.warmup_steps)):
         at_least(opt, value, 0)
     positive("--lr", args.lr)
     at_least("--hint-jitter", args.hint_jitter, 0.0)
@@ -97,6 +97,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
                       start_repeat=args.start_repeat, hint_jitter_p=args.hint_jitter_p,
                       dagger_repeat=args.dagger_repeat, snapshot_every=args.snapshot_every,
+                      warmup_steps=args.warmup_steps,
                       train_only=tuple(args.train_only) if args.train_only else None,
                       distill_from=args.distill_from)
     try:
@@ -244,6 +245,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--max-steps", type=int, default=None, help="cap the steps per epoch (smoke runs)")
     t.add_argument("--snapshot-every", type=int, default=None, metavar="N",
                    help="also write the weights every N steps to OUT/snapshots/ (closed-loop selection)")
+    t.add_argument("--warmup-steps", type=int, default=0, metavar="N",
+                   help="linear learning-rate warm-up over the first N steps (fine-tuning from --init)")
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     t.add_argument("--init", default=None, help="start from these weights (safetensors) instead of the init")
     t.add_argument("--start-repeat", type=int, default=0,

@@ -76,6 +76,16 @@ class TrainConfig:
     # also write the weights every snapshot_every optimiser steps to OUT/snapshots/stepNNNNNN.safetensors
     # (closed-loop selection along one run; the validation loss does not rank candidates). None: off.
     snapshot_every: int | None = None
+    # linear learning-rate warm-up over the first warmup_steps optimiser steps of the run (times the
+    # cosine schedule's rate). A fine-tune starts Adam from zero moments, so its first updates move
+    # every weight by about lr whatever its gradient; the warm-up makes them small. 0: off.
+    warmup_steps: int = 0
+
+
+def warmup_factor(step: int, warmup_steps: int) -> float:
+    """Learning-rate factor of the optimiser update number ``step`` (1-based): step / warmup_steps
+    during the warm-up, then 1."""
+    return 1.0 if warmup_steps <= 0 else min(1.0, step / warmup_steps)
 
 
 def _save_weights(model: ParkingModel, path: Path, mcfg_json: str, **meta: str) -> None:
@@ -273,6 +283,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         if cfg.max_steps_per_epoch is not None:
             nb = min(nb, cfg.max_steps_per_epoch)
         bar = tqdm(range(nb), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress)
+        epoch_lrs = [float(g["lr"]) for g in opt.param_groups] if cfg.warmup_steps > 0 else []
         run: dict[str, float] = {}
         for b in bar:
             idx = order[b * cfg.batch:(b + 1) * cfg.batch]
@@ -289,6 +300,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             res = losses(model, batch, teacher_control=t_logits)
             opt.zero_grad(set_to_none=True)
             res["loss"].backward()
+            if epoch_lrs:
+                f = warmup_factor(step + 1, cfg.warmup_steps)
+                for g, lr in zip(opt.param_groups, epoch_lrs, strict=True):
+                    g["lr"] = lr * f
             opt.step()
             step += 1
             if cfg.snapshot_every is not None and step % cfg.snapshot_every == 0:
@@ -299,8 +314,12 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 v = float(res[k].detach()) if isinstance(res[k], torch.Tensor) else float(res[k])
                 run[k] = 0.98 * run.get(k, v) + 0.02 * v
             if step % 10 == 0:  # log_every_n_steps 10
-                log.append({"kind": "train", "step": step, "epoch": epoch, **run})
+                log.append({"kind": "train", "step": step, "epoch": epoch, **run,
+                            "lr": float(opt.param_groups[0]["lr"])})
                 bar.set_postfix(control=f"{run['control']:.3f}", seg=f"{run['seg']:.3f}")
+        if epoch_lrs:  # the schedule steps from the epoch's own rate, not the warmed-up one
+            for g, lr in zip(opt.param_groups, epoch_lrs, strict=True):
+                g["lr"] = lr
         sched.step()
         val = evaluate_val(model, val_ds, cfg)
         log.append({"kind": "val", "step": step, "epoch": epoch + 1, **val,

@@ -28,6 +28,9 @@ def test_version_and_info(capsys: pytest.CaptureFixture[str]) -> None:
     ["ship", "--from", "missing.safetensors"],
     ["info", "--checkpoint", "missing.safetensors"],
     ["dagger", "--data", "no/such/dir"],
+    ["select", "--seeds", "0-5"],
+    ["select", "--checkpoints", "missing.safetensors"],
+    ["select", "--tasks", "0"],
 ])
 def test_usage_errors_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert main(argv) == 2

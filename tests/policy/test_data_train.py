@@ -139,6 +139,21 @@ def test_snapshots_every_n_steps_hold_the_weights_of_that_step(tiny_data: Path, 
     assert not (tmp_path / "six" / "snapshots").exists()
 
 
+def test_warmup_ramps_the_learning_rate_then_hands_back_to_the_schedule(tiny_data: Path, tmp_path: Path) -> None:
+    from policy.train import warmup_factor
+
+    assert [warmup_factor(k, 4) for k in (1, 2, 4, 9)] == [0.25, 0.5, 1.0, 1.0]
+    assert warmup_factor(1, 0) == 1.0
+    cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "wu"), epochs=2, batch=16, lr=1e-3,
+                      max_steps_per_epoch=20, val_batches=1, warmup_steps=40)
+    train(cfg, progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "wu" / "log.jsonl").read_text().splitlines()]
+    lr = {r["step"]: r["lr"] for r in rows if r["kind"] == "train"}
+    assert lr[10] == pytest.approx(1e-3 * 10 / 40) and lr[20] == pytest.approx(1e-3 * 20 / 40)
+    # epoch 2 runs at the cosine schedule's rate for it (T_max 2: lr/2) times the warm-up factor
+    assert lr[30] == pytest.approx(0.5e-3 * 30 / 40) and lr[40] == pytest.approx(0.5e-3)
+
+
 def test_train_only_unknown_prefix_is_an_error(tiny_data: Path, tmp_path: Path) -> None:
     cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "x"), epochs=1, max_steps_per_epoch=1,
                       train_only=("no_such_module",))
