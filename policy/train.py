@@ -78,7 +78,8 @@ class TrainConfig:
     snapshot_every: int | None = None
     # linear learning-rate warm-up over the first warmup_steps optimiser steps of the run (times the
     # cosine schedule's rate). A fine-tune starts Adam from zero moments, so its first updates move
-    # every weight by about lr whatever its gradient; the warm-up makes them small. 0: off.
+    # every weight by about lr whatever its gradient; the warm-up makes them small (measured: it did not
+    # keep the shipped weights' closed-loop TSR, docs/policy.md "How fast a fine-tune ..."). 0: off.
     warmup_steps: int = 0
 
 
