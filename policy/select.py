@@ -19,7 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -127,14 +127,19 @@ def _plot(summaries: list[dict[str, object]], seeds: Sequence[int], path: Path) 
     plt.close(fig)
 
 
-def select(cfg: SelectConfig, out_dir: Path, *, progress: bool = True,
-           make_policy: Callable[..., object] | None = None) -> list[dict[str, object]]:
+def _write_rows(path: Path, rows: list[dict[str, object]]) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def select(cfg: SelectConfig, out_dir: Path, *, progress: bool = True) -> list[dict[str, object]]:
     """Evaluate every checkpoint on every seed; write the four outputs; return the summaries."""
     import torch
 
-    from policy.sim_policy import make_policy as default_factory
+    from policy.sim_policy import make_policy
 
-    factory = make_policy or default_factory
     if not cfg.checkpoints:
         raise ValueError("select needs at least one checkpoint")
     if 0 in cfg.seeds:
@@ -157,7 +162,7 @@ def select(cfg: SelectConfig, out_dir: Path, *, progress: bool = True,
         for s in cfg.seeds:
             ecfg = EvalConfig(rounds=1, random_seed=s, tasks=cfg.tasks, attempts_per_slot=cfg.attempts_per_slot,
                               shield=None, progress=False)
-            run = evaluate(lambda ck=ck, s=s: factory(seed=s, checkpoint=ck, target=cfg.target), ecfg, lot)
+            run = evaluate(lambda ck=ck, s=s: make_policy(seed=s, checkpoint=ck, target=cfg.target), ecfg, lot)
             fs = feats[s]
             row = {"checkpoint": name, "seed": s, **_rates(run.records, fs)}
             per_seed.append(row)
@@ -174,14 +179,8 @@ def select(cfg: SelectConfig, out_dir: Path, *, progress: bool = True,
         if base is None:
             base = (per_seed, arr)
     bar.close()
-    with open(out_dir / "select.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-    with open(out_dir / "attempts.csv", "w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(att_rows[0]))
-        w.writeheader()
-        w.writerows(att_rows)
+    _write_rows(out_dir / "select.csv", rows)
+    _write_rows(out_dir / "attempts.csv", att_rows)
     doc = {"config": asdict(cfg), "summaries": summaries}
     (out_dir / "select.json").write_text(json.dumps(_json_safe(doc), indent=2, allow_nan=False) + "\n",
                                          encoding="utf-8")
