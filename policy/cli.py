@@ -122,6 +122,7 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
         at_least(opt, value, 1)
     at_least("--seed", args.seed, 0)
     at_least("--dagger-repeat", args.dagger_repeat, 0)
+    at_least("--layout-seed", args.layout_seed, 16)  # 0..15 are the evaluation's layout sets
     if not 0.0 <= args.beta <= 1.0:
         raise UsageError(f"--beta must be within [0, 1], got {args.beta}")
     positive("--lr", args.lr)
@@ -129,7 +130,8 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
                        rounds=args.rounds, epochs=args.epochs, batch=args.batch, seed=args.seed,
                        attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
                        threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr,
-                       dagger_repeat=args.dagger_repeat, beta=args.beta, collect_only=args.collect_only)
+                       dagger_repeat=args.dagger_repeat, beta=args.beta, collect_only=args.collect_only,
+                       success_labels=args.success_labels, layout_seed=args.layout_seed)
     if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
                                                                          and args.max_steps < 1):
         raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
@@ -291,6 +293,11 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--collect-only", action="store_true",
                    help="add the rounds' shards, every one driven by --checkpoint on new layouts, and do not "
                         "fine-tune (consolidate later with `train` on OUT/data)")
+    d.add_argument("--success-labels", default="expert", choices=["expert", "policy"],
+                   help="labels of the attempts a rollout parks: the expert's, or the tokens that drove them "
+                        "(filtered self-imitation: the expert's labels only where the policy fails)")
+    d.add_argument("--layout-seed", type=int, default=3000,
+                   help="layout seed of the first iteration (each further one adds 100); >= 16")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     c = sub.add_parser("select", help="checkpoints side by side, closed loop, on layout sets other than seed 0",

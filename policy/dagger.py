@@ -10,7 +10,14 @@ demonstrations, or, with ``hint="tracked"``, the point the policy itself fed the
 decision (its tracked target, one decision late) wherever that lies within ``hint_max_m`` of the
 truth: the tracked target is a state of the policy too, and DAgger over it teaches the
 segmentation to pull a drifted hint back onto the true slot (docs/policy.md). Farther off, the
-hint may sit on a neighbouring slot, and the ground truth is kept. The new shards are written
+hint may sit on a neighbouring slot, and the ground truth is kept.
+
+With ``success_labels="policy"`` (filtered self-imitation, beyond Ross et al.) an attempt the
+rollout parks keeps the tokens that drove it (the policy's own, or the expert's at a mixture
+decision) as its labels, and only the attempts it does not park get the expert's: fine-tuning then
+pulls the weights toward the expert only where they fail, not on the states where the policy
+already parks in its own way. The tokens are stored as decoded (``tokenize(detokenize(t))`` is not
+always ``t``). The new shards are written
 next to copies of the old ones, and the model is fine-tuned on all of them with the training
 recipe (policy.train) from the current weights.
 """
@@ -27,7 +34,7 @@ import numpy as np
 
 from policy.bev_input import render_inputs
 from policy.data import DAGGER_EPISODE_BASE
-from policy.tokenizer import FUTURE_FRAMES, target_sequence
+from policy.tokenizer import FUTURE_FRAMES, token_sequence, tokenize
 
 __all__ = ["DaggerConfig", "dagger"]
 
@@ -55,6 +62,7 @@ class DaggerConfig:
     dagger_repeat: int = 0  # extra passes per epoch over the DAgger shards (policy.train.TrainConfig)
     beta: float = 0.0  # probability that a rollout decision is the expert's (Ross et al. 2011's mixture)
     collect_only: bool = False  # add the rounds' shards, all driven by `checkpoint`, without fine-tuning
+    success_labels: str = "expert"  # or "policy": parked attempts keep their own tokens (module docstring)
 
 
 class _Labelled:
@@ -80,24 +88,45 @@ class _Labelled:
             near = np.hypot(*(fed - target[:, :2]).T) <= self.hint_max_m
             target[:, :2] = np.where(near[:, None], fed, target[:, :2])
         cmd = self.policy.act(obs, lanes)
+        expert_tokens = _tokens(label)
+        # the decoded tokens where the policy reports them (TransformerPolicy), else its commands'
+        own = getattr(self.policy, "last_tokens", None)
+        driven = _tokens(cmd) if own is None else np.asarray(own, np.int64).copy()
         if self.beta > 0.0:
-            cmd = np.where(self.rng.random(len(lanes)) < self.beta, label, cmd)
+            mixed = self.rng.random(len(lanes)) < self.beta
+            cmd = np.where(mixed, label, cmd)
+            driven = np.where(mixed[:, None], expert_tokens, driven)
         self.rows.append({"lane": np.asarray(lanes).copy(), "x": obs.x[lanes], "y": obs.y[lanes],
                           "yaw": obs.yaw[lanes], "ego_motion": obs.ego_motion[lanes],
-                          "target_point": target, "label": label.copy()})
+                          "target_point": target, "label": label.copy(), "expert_tokens": expert_tokens,
+                          "driven": cmd.copy(), "driven_tokens": driven})
         return cmd
 
 
-def _samples(rows: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+def _tokens(cmd: np.ndarray) -> np.ndarray:
+    """(B, 3) tokens of a COMMAND_DTYPE array."""
+    return tokenize(cmd["throttle"], cmd["brake"], cmd["steer"], cmd["reverse"].astype(np.float64))
+
+
+def _frames(cmd: np.ndarray) -> np.ndarray:
+    """(B, 4) float32 [throttle, brake, steer, reverse] of a COMMAND_DTYPE array."""
+    return np.stack([np.asarray(cmd[f], np.float64) for f in ("throttle", "brake", "steer", "reverse")],
+                    axis=1).astype(np.float32)
+
+
+def _samples(rows: list[dict[str, np.ndarray]], own: frozenset[int] = frozenset()) -> dict[str, np.ndarray]:
+    """One sample per decision with FUTURE_FRAMES - 1 decisions after it; the labels of the lanes
+    in ``own`` are the commands and tokens that drove them, the others' the expert's."""
     by_lane: dict[int, list[tuple[int, dict[str, np.ndarray]]]] = {}
     for r in rows:
         for j, lane in enumerate(r["lane"]):
             by_lane.setdefault(int(lane), []).append((j, r))
     cols: dict[str, list[np.ndarray]] = {k: [] for k in ("lane", "x", "y", "yaw", "ego_motion", "target_point",
-                                                          "future")}
+                                                          "future", "tokens")}
     for lane, seq in sorted(by_lane.items()):
-        cmd = np.array([[r["label"][f][j] for f in ("throttle", "brake", "steer", "reverse")] for j, r in seq],
-                       dtype=np.float32)
+        cmd_key, tok_key = ("driven", "driven_tokens") if lane in own else ("label", "expert_tokens")
+        cmd = np.stack([_frames(r[cmd_key][j:j + 1])[0] for j, r in seq])
+        tok = np.stack([r[tok_key][j] for j, r in seq])
         for t in range(len(seq) - FUTURE_FRAMES + 1):
             j, r = seq[t]
             cols["lane"].append(np.int64(lane))
@@ -106,6 +135,7 @@ def _samples(rows: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
             cols["ego_motion"].append(np.asarray(r["ego_motion"][j], np.float32))
             cols["target_point"].append(np.asarray(r["target_point"][j], np.float32))
             cols["future"].append(cmd[t:t + FUTURE_FRAMES])
+            cols["tokens"].append(tok[t:t + FUTURE_FRAMES])
     return {k: np.stack(v) for k, v in cols.items() if v}
 
 
@@ -129,6 +159,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     from sim.runner import run_batch
     from sim.world import load_lot
 
+    if cfg.success_labels not in ("expert", "policy"):
+        raise ValueError(f"success_labels must be 'expert' or 'policy', not {cfg.success_labels!r}")
     out = Path(cfg.out)
     data_out = out / "data"
     data_out.mkdir(parents=True, exist_ok=True)
@@ -157,15 +189,17 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert, cfg.hint, cfg.hint_max_m,
                         beta=cfg.beta, seed=cfg.seed + it)
         res = run_batch(world, drv)
-        tsr = float(np.mean(res.judge.outcome == Outcome.TARGET_SUCCESS))
-        s = _samples(drv.rows)
+        parked = res.judge.outcome == Outcome.TARGET_SUCCESS
+        tsr = float(np.mean(parked))
+        own = frozenset(np.flatnonzero(parked).tolist()) if cfg.success_labels == "policy" else frozenset()
+        s = _samples(drv.rows, own)
         raster, label = render_inputs(world, s["x"], s["y"], np.deg2rad(s["yaw"]), s["lane"],
                                       size_px=model.cfg.bev_size_px, res_m=model.cfg.bev_res_m)
         fut = s["future"]
         path = data_out / f"train-dagger{it:02d}.npz"
         np.savez_compressed(path, raster=np.packbits(raster, axis=-1), label=label, ego_motion=s["ego_motion"],
                             target_point=s["target_point"],
-                            gt_control=target_sequence(fut[..., 0], fut[..., 1], fut[..., 2], fut[..., 3] > 0.5),
+                            gt_control=token_sequence(s["tokens"]),
                             future=fut, episode=s["lane"] + DAGGER_EPISODE_BASE + 1000 * it)
         manifest["shards"].append({"split": "train", "file": path.name, "samples": int(fut.shape[0]),
                                    "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})
@@ -183,6 +217,7 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                         progress=progress)["val"]
             checkpoint = str(run_dir / "best.safetensors")
         history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
+                        "own_label_samples": int(np.isin(s["lane"], list(own)).sum()),
                         "val": val, "checkpoint": checkpoint})
         # written after every iteration, so an interrupted run keeps its history
         previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},

@@ -64,6 +64,7 @@ class TransformerPolicy:
         if threads is not None:
             torch.set_num_threads(threads)
         self.last_infer_s = 0.0
+        self.last_tokens = np.zeros((0, 3), np.int64)  # [a, s, r] of the last act()'s lanes
         self.memo = memo
         self.predictor: ParkingModel | FastPredictor = FastPredictor(self.model) if fast else self.model
 
@@ -111,6 +112,7 @@ class TransformerPolicy:
         self.tracked[li] = np.where(found[:, None], tracked, point)
         self.found[li] = found
         self.first[li] = False
+        self.last_tokens = tokens
         sig = detokenize(tokens)
         cmd = new_commands(li.size)
         for k in ("throttle", "brake", "steer", "reverse"):

@@ -24,6 +24,7 @@ __all__ = [
     "TOKEN_NUMS",
     "detokenize",
     "target_sequence",
+    "token_sequence",
     "tokenize",
 ]
 
@@ -67,8 +68,14 @@ def detokenize(tokens) -> dict[str, np.ndarray]:
 
 def target_sequence(throttle, brake, steer, reverse) -> np.ndarray:
     """(N, 15) training targets from (N, 4) future commands: BOS, 12 controls, EOS, PAD."""
-    tok = tokenize(throttle, brake, steer, reverse)  # (N, 4, 3)
-    if tok.ndim != 3 or tok.shape[1] != FUTURE_FRAMES:
+    return token_sequence(tokenize(throttle, brake, steer, reverse))
+
+
+def token_sequence(tokens) -> np.ndarray:
+    """(N, 15) training targets from (N, 4, 3) control tokens (e.g. the ones a policy decoded:
+    ``tokenize(detokenize(t))`` is not always ``t``, so tokens are kept as tokens)."""
+    tok = np.asarray(tokens, dtype=np.int64)
+    if tok.ndim != 3 or tok.shape[1:] != (FUTURE_FRAMES, FRAME_TOKENS):
         raise ValueError(f"expected (N, {FUTURE_FRAMES}) commands, got {tok.shape[:-1]}")
     n = tok.shape[0]
     out = np.empty((n, SEQ_LEN), dtype=np.int64)

@@ -231,3 +231,60 @@ def test_dagger_mixture_drives_with_the_expert_with_probability_beta() -> None:
         assert abs(share - beta) < 0.03, (beta, share)
         np.testing.assert_array_equal(cmd["throttle"] == 0.2, cmd["brake"] == 0.0)
         np.testing.assert_allclose(drv.rows[0]["label"]["brake"], 0.4)
+
+
+def test_dagger_success_labels_keep_the_driven_tokens_of_parked_lanes_only() -> None:
+    """success_labels="policy": a parked lane's samples carry the tokens that drove it (exactly
+    as decoded, even where tokenize(detokenize(t)) != t; the expert's at a mixture decision),
+    the other lanes' the expert's, and every sample's 4 frames come from one lane in order."""
+    from types import SimpleNamespace
+
+    from policy.dagger import _Labelled, _samples
+    from policy.tokenizer import detokenize, token_sequence, tokenize
+    from sim.vehicle import new_commands
+
+    decoded = np.array([7, 113, 200])  # brake token 7: tokenize(detokenize) gives 6, not 7
+    sig = detokenize(decoded)
+    assert tokenize(sig["throttle"], sig["brake"], sig["steer"], 1.0)[0] != decoded[0]
+
+    class Policy:
+        last_tokens = np.zeros((0, 3), np.int64)
+
+        def hint(self, obs, lanes):
+            return np.zeros((len(lanes), 2))
+
+        def act(self, obs, lanes):
+            self.last_tokens = np.tile(decoded, (len(lanes), 1))
+            c = new_commands(len(lanes))
+            for k in ("throttle", "brake", "steer", "reverse"):
+                c[k] = sig[k]
+            return c
+
+    class Expert:
+        def act(self, obs, lanes):
+            c = new_commands(len(lanes))
+            c["throttle"], c["steer"] = 0.3, -0.5
+            return c
+
+    n, ticks = 3, 6
+    obs = SimpleNamespace(target_point=np.zeros((n, 3)), x=np.zeros(n), y=np.zeros(n), yaw=np.zeros(n),
+                          ego_motion=np.zeros((n, 3), np.float32))
+    expert_tok = tokenize(0.3, 0.0, -0.5, 0.0)
+    for beta in (0.0, 1.0):
+        drv = _Labelled(Policy(), Expert(), "ground_truth", 1.5, beta=beta, seed=3)
+        for t in range(ticks):
+            obs.x = np.full(n, float(t))
+            drv.act(obs, np.arange(n))
+        s = _samples(drv.rows, frozenset({1}))
+        assert s["tokens"].shape == (n * (ticks - 3), 4, 3)
+        np.testing.assert_array_equal(s["x"][s["lane"] == 1], np.arange(ticks - 3, dtype=float))
+        own = s["tokens"][s["lane"] == 1]
+        np.testing.assert_array_equal(own, np.broadcast_to(decoded if beta == 0.0 else expert_tok, own.shape))
+        others = s["tokens"][s["lane"] != 1]
+        np.testing.assert_array_equal(others, np.broadcast_to(expert_tok, others.shape))
+        np.testing.assert_allclose(s["future"][s["lane"] != 1][..., 0], 0.3)
+        seq = token_sequence(s["tokens"])
+        np.testing.assert_array_equal(seq[:, 1:13].reshape(-1, 4, 3), s["tokens"])
+        # without own lanes every label is the expert's (the default, Ross et al.)
+        np.testing.assert_array_equal(_samples(drv.rows)["tokens"],
+                                      np.broadcast_to(expert_tok, s["tokens"].shape))
