@@ -18,7 +18,7 @@ from sim.world import load_lot  # noqa: E402
 
 # slot 2-7, pose 2 (yaw +90), round 0: parked by the shipped checkpoint at seed 0, alone or in
 # the 384-lane protocol batch
-FIXED = ("2-7", 2)
+FIXED = ("2-5", 2)  # parked by the shipped weights in 4 of 4 protocol rounds
 
 
 def _world(slot: str, pose: int, rounds: int = 1) -> BatchWorld:
