@@ -125,7 +125,7 @@ def _samples(rows: list[dict[str, np.ndarray]], own: frozenset[int] = frozenset(
                                                           "future", "tokens")}
     for lane, seq in sorted(by_lane.items()):
         cmd_key, tok_key = ("driven", "driven_tokens") if lane in own else ("label", "expert_tokens")
-        cmd = np.stack([_frames(r[cmd_key][j:j + 1])[0] for j, r in seq])
+        cmd = _frames(np.stack([r[cmd_key][j] for j, r in seq]))
         tok = np.stack([r[tok_key][j] for j, r in seq])
         for t in range(len(seq) - FUTURE_FRAMES + 1):
             j, r = seq[t]

@@ -68,7 +68,10 @@ def detokenize(tokens) -> dict[str, np.ndarray]:
 
 def target_sequence(throttle, brake, steer, reverse) -> np.ndarray:
     """(N, 15) training targets from (N, 4) future commands: BOS, 12 controls, EOS, PAD."""
-    return token_sequence(tokenize(throttle, brake, steer, reverse))
+    tok = tokenize(throttle, brake, steer, reverse)  # (N, 4, 3)
+    if tok.ndim != 3 or tok.shape[1] != FUTURE_FRAMES:
+        raise ValueError(f"expected (N, {FUTURE_FRAMES}) commands, got {tok.shape[:-1]}")
+    return token_sequence(tok)
 
 
 def token_sequence(tokens) -> np.ndarray:
@@ -76,7 +79,7 @@ def token_sequence(tokens) -> np.ndarray:
     ``tokenize(detokenize(t))`` is not always ``t``, so tokens are kept as tokens)."""
     tok = np.asarray(tokens, dtype=np.int64)
     if tok.ndim != 3 or tok.shape[1:] != (FUTURE_FRAMES, FRAME_TOKENS):
-        raise ValueError(f"expected (N, {FUTURE_FRAMES}) commands, got {tok.shape[:-1]}")
+        raise ValueError(f"expected (N, {FUTURE_FRAMES}, {FRAME_TOKENS}) tokens, got {tok.shape}")
     n = tok.shape[0]
     out = np.empty((n, SEQ_LEN), dtype=np.int64)
     out[:, 0] = BOS
