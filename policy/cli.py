@@ -6,6 +6,7 @@
   pss-policy dagger   [--data DIR] [--checkpoint FILE] [--out DIR] [--rounds 1]
                       [--expert staged|perceivable|perceivable-pre|plan]
   pss-policy select   [--checkpoints shipped FILE ...] [--seeds 1-5] [--out DIR]
+  pss-policy average  --from FILE FILE [FILE ...] --out FILE
   pss-policy ship     --from DIR/best.safetensors [--to policy/weights/bev_small.safetensors]
   pss-policy info     [--model bev_small|e2e_parking] [--checkpoint FILE]
 
@@ -187,6 +188,23 @@ def _cmd_select(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_average(args: argparse.Namespace) -> int:
+    from policy.average import average_weights
+
+    if len(args.src) < 2:
+        raise UsageError("--from: give at least two weight files to average")
+    for p in args.src:
+        _load_checkpoint(p, "--from")
+    dst = check_output_file(args.out, "--out")
+    try:
+        average_weights(args.src, dst)
+    except ValueError as exc:  # other configs, keys or shapes
+        raise UsageError(f"--from: {exc}") from None
+    _load_checkpoint(str(dst), "--out")
+    print(f"wrote {dst}: the mean of {len(args.src)} weight files ({dst.stat().st_size / 1e6:.2f} MB)")
+    return 0
+
+
 def _cmd_ship(args: argparse.Namespace) -> int:
     src = Path(args.src)
     if not src.is_file():
@@ -311,6 +329,12 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_select)
+    a = sub.add_parser("average", help="the mean of several snapshots' weights (a uniform soup)",
+                       formatter_class=fmt)
+    a.add_argument("--from", dest="src", nargs="+", required=True, metavar="FILE",
+                   help="safetensors weights of one model configuration, e.g. a run's snapshots")
+    a.add_argument("--out", required=True, help="the averaged safetensors file")
+    a.set_defaults(func=_cmd_average)
     s = sub.add_parser("ship", help="copy a trained checkpoint into the package", formatter_class=fmt)
     s.add_argument("--from", dest="src", required=True, help="a best.safetensors")
     s.add_argument("--to", default=str(Path(__file__).resolve().parent / "weights" / "bev_small.safetensors"))
