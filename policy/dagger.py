@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from policy.bev_input import render_inputs
-from policy.data import DAGGER_EPISODE_BASE
-from policy.tokenizer import FUTURE_FRAMES, token_sequence, tokenize
+from policy.data import DAGGER_EPISODE_BASE, Rows, lane_windows
+from policy.tokenizer import token_sequence, tokenize
 
 __all__ = ["DaggerConfig", "dagger"]
 
@@ -117,26 +117,17 @@ def _frames(cmd: np.ndarray) -> np.ndarray:
 def _samples(rows: list[dict[str, np.ndarray]], own: frozenset[int] = frozenset()) -> dict[str, np.ndarray]:
     """One sample per decision with FUTURE_FRAMES - 1 decisions after it; the labels of the lanes
     in ``own`` are the commands and tokens that drove them, the others' the expert's."""
-    by_lane: dict[int, list[tuple[int, dict[str, np.ndarray]]]] = {}
+    by_lane: dict[int, Rows] = {}
     for r in rows:
         for j, lane in enumerate(r["lane"]):
             by_lane.setdefault(int(lane), []).append((j, r))
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("lane", "x", "y", "yaw", "ego_motion", "target_point",
-                                                          "future", "tokens")}
-    for lane, seq in sorted(by_lane.items()):
+
+    def labels(lane: int, seq: Rows) -> dict[str, np.ndarray]:
         cmd_key, tok_key = ("driven", "driven_tokens") if lane in own else ("label", "expert_tokens")
-        cmd = _frames(np.stack([r[cmd_key][j] for j, r in seq]))
-        tok = np.stack([r[tok_key][j] for j, r in seq])
-        for t in range(len(seq) - FUTURE_FRAMES + 1):
-            j, r = seq[t]
-            cols["lane"].append(np.int64(lane))
-            for k in ("x", "y", "yaw"):
-                cols[k].append(np.float64(r[k][j]))
-            cols["ego_motion"].append(np.asarray(r["ego_motion"][j], np.float32))
-            cols["target_point"].append(np.asarray(r["target_point"][j], np.float32))
-            cols["future"].append(cmd[t:t + FUTURE_FRAMES])
-            cols["tokens"].append(tok[t:t + FUTURE_FRAMES])
-    return {k: np.stack(v) for k, v in cols.items() if v}
+        return {"future": _frames(np.stack([r[cmd_key][j] for j, r in seq])),
+                "tokens": np.stack([r[tok_key][j] for j, r in seq])}
+
+    return lane_windows(by_lane, labels)
 
 
 def _plans(expert, world, i: int) -> bool:

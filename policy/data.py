@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -95,33 +96,51 @@ def _save_rule(traj: np.ndarray, world, lane: int, rot_deg: float) -> bool:
     return run > SAVE_FRAMES
 
 
+Rows = list[tuple[int, dict[str, np.ndarray]]]  # one lane's decisions: (index in the record, record)
+
+
+def lane_windows(by_lane: dict[int, Rows], labels: Callable[[int, Rows], dict[str, np.ndarray]]
+                 ) -> dict[str, np.ndarray]:
+    """One sample per decision with FUTURE_FRAMES - 1 decisions after it, lanes in order.
+
+    ``by_lane`` maps a lane to its decisions in time order, each a record (arrays over the lanes
+    decided at that tick) and the lane's index in it. Every sample carries the lane and, from its
+    decision, x, y, yaw (float64), ego_motion and target_point (float32); ``labels(lane, rows)``
+    gives per-decision label arrays (first axis = the lane's decisions), of which each sample
+    carries the window of FUTURE_FRAMES starting at its decision (`policy.data` the expert's
+    commands, `policy.dagger` the commands and tokens of whoever labels the lane). No decisions
+    in reach: an empty dict."""
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("lane", "x", "y", "yaw", "ego_motion", "target_point")}
+    for lane, rows in sorted(by_lane.items()):
+        if len(rows) < FUTURE_FRAMES:
+            continue
+        per_decision = labels(lane, rows)
+        for t in range(len(rows) - FUTURE_FRAMES + 1):
+            j, r = rows[t]
+            cols["lane"].append(np.int64(lane))
+            for k in ("x", "y", "yaw"):
+                cols[k].append(np.float64(r[k][j]))
+            cols["ego_motion"].append(np.asarray(r["ego_motion"][j], np.float32))
+            cols["target_point"].append(np.asarray(r["target_point"][j], np.float32))
+            for name, arr in per_decision.items():
+                cols.setdefault(name, []).append(arr[t:t + FUTURE_FRAMES])
+    return {k: np.stack(v) for k, v in cols.items() if v}
+
+
 def _episodes_to_samples(res, world, keep: np.ndarray, mcfg: ModelConfig) -> dict[str, np.ndarray]:
-    decisions = res.decisions
-    by_lane: dict[int, list[tuple[int, dict[str, np.ndarray]]]] = {}
-    for d in decisions:
+    by_lane: dict[int, Rows] = {}
+    for d in res.decisions:
         for j, lane in enumerate(d["lane"]):
             if keep[lane]:
                 by_lane.setdefault(int(lane), []).append((j, d))
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("x", "y", "yaw", "ego_motion", "target_point", "future",
-                                                          "episode", "lane")}
-    for lane, rows in sorted(by_lane.items()):
-        k = len(rows)
-        if k < FUTURE_FRAMES:
-            continue
-        cmd = np.array([[d["command"][f][j] for f in ("throttle", "brake", "steer", "reverse")] for j, d in rows],
-                       dtype=np.float32)
-        for t in range(k - FUTURE_FRAMES + 1):
-            j, d = rows[t]
-            cols["x"].append(np.float64(d["x"][j]))
-            cols["y"].append(np.float64(d["y"][j]))
-            cols["yaw"].append(np.float64(d["yaw"][j]))
-            cols["ego_motion"].append(np.asarray(d["ego_motion"][j], np.float32))
-            cols["target_point"].append(np.asarray(d["target_point"][j], np.float32))
-            cols["future"].append(cmd[t:t + FUTURE_FRAMES])
-            cols["episode"].append(np.int64(lane))
-            cols["lane"].append(np.int64(lane))
-    out = {k: np.stack(v) if v else np.zeros((0,)) for k, v in cols.items()}
-    if out["x"].size:
+
+    def commands(lane: int, rows: Rows) -> dict[str, np.ndarray]:
+        return {"future": np.array([[d["command"][f][j] for f in ("throttle", "brake", "steer", "reverse")]
+                                    for j, d in rows], dtype=np.float32)}
+
+    out = lane_windows(by_lane, commands)
+    if out:
+        out["episode"] = out["lane"].copy()
         raster, label = render_inputs(world, out["x"], out["y"], np.deg2rad(out["yaw"]), out["lane"],
                                       size_px=mcfg.bev_size_px, res_m=mcfg.bev_res_m)
         fut = out["future"]
@@ -188,7 +207,7 @@ def generate(out_dir: Path, cfg: DataConfig | None = None, *, progress: bool = T
             counts["rejected_judge"] += int((~success).sum())
             counts["rejected_save_rule"] += int((success & ~saved).sum())
             s = _episodes_to_samples(res, world, saved, mcfg)
-            if s["x"].size == 0:
+            if not s:  # no kept run with FUTURE_FRAMES decisions
                 continue
             base = sum(len(c) for c in chunks[:n]) + (0 if split == "train" else 100000)
             path = out_dir / f"{split}-{n:03d}.npz"

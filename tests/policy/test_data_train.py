@@ -12,7 +12,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("safetensors")
 
 from policy import build_model  # noqa: E402
-from policy.data import DataConfig, generate, load_split  # noqa: E402
+from policy.data import DataConfig, generate, lane_windows, load_split  # noqa: E402
 from policy.tokenizer import BOS, EOS, PAD, tokenize  # noqa: E402
 from policy.train import TrainConfig, batch_tensors, losses, train  # noqa: E402
 from sim.world import load_lot  # noqa: E402
@@ -237,3 +237,30 @@ def test_experts_by_name() -> None:
     assert type(make_expert("plan")) is ExpertPolicy
     with pytest.raises(ValueError, match="perceivable-pre"):
         make_expert("nope")
+
+
+def test_lane_windows_one_sample_per_decision_with_three_after_it() -> None:
+    # two ticks' records: lanes 0 and 1 decide at ticks 0-5, lane 2 only at ticks 0-2 (too short)
+    recs = [{"lane": np.array([0, 1, 2]) if t < 3 else np.array([0, 1]),
+             "x": np.arange(3.0) + 10 * t, "y": -np.arange(3.0) - t, "yaw": np.full(3, float(t)),
+             "ego_motion": np.full((3, 3), t, np.float32), "target_point": np.full((3, 3), -t, np.float32)}
+            for t in range(6)]
+    by_lane: dict = {}
+    for r in recs:
+        for j, lane in enumerate(r["lane"]):
+            by_lane.setdefault(int(lane), []).append((j, r))
+    seen = []
+
+    def labels(lane, rows):
+        seen.append(lane)
+        return {"future": np.arange(len(rows), dtype=np.float32)[:, None] + 100 * lane}
+
+    out = lane_windows({k: by_lane[k] for k in (1, 2, 0)}, labels)  # sorted by lane, whatever the order
+    assert seen == [0, 1]  # lane 2 has 3 < FUTURE_FRAMES decisions: no labels asked, no samples
+    assert out["lane"].tolist() == [0, 0, 0, 1, 1, 1]  # 6 decisions - 3 = 3 samples per lane
+    assert out["x"].tolist() == [0.0, 10.0, 20.0, 1.0, 11.0, 21.0]
+    assert out["x"].dtype == np.float64 and out["ego_motion"].dtype == np.float32
+    assert out["target_point"][:, 0].tolist() == [0, -1, -2, 0, -1, -2]
+    assert out["future"].shape == (6, 4, 1)
+    assert out["future"][4, :, 0].tolist() == [101, 102, 103, 104]  # lane 1's window from its decision 1
+    assert lane_windows({2: by_lane[2]}, labels) == {}
