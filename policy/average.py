@@ -26,7 +26,7 @@ def average_weights(paths: Sequence[str | Path], out: str | Path) -> Path:
     Raises ValueError when the files' configs, keys, shapes or dtypes differ."""
     import torch
     from safetensors import safe_open
-    from safetensors.torch import load_file, save_file
+    from safetensors.torch import save_file
 
     if len(paths) < 2:
         raise ValueError("average at least two weight files")
@@ -34,7 +34,7 @@ def average_weights(paths: Sequence[str | Path], out: str | Path) -> Path:
     for p in paths:
         with safe_open(str(p), framework="pt") as fh:
             metas.append(fh.metadata() or {})
-        states.append(load_file(str(p)))
+            states.append({k: fh.get_tensor(k) for k in fh.keys()})  # noqa: SIM118 (a safe_open handle, not a dict)
     if "config" not in metas[0]:
         raise ValueError(f"{paths[0]}: no model config in the safetensors metadata")
     first_cfg = json.loads(metas[0]["config"])
@@ -47,15 +47,9 @@ def average_weights(paths: Sequence[str | Path], out: str | Path) -> Path:
             if v.shape != states[0][k].shape or v.dtype != states[0][k].dtype:
                 raise ValueError(f"{p}: {k} is {tuple(v.shape)} {v.dtype}, "
                                  f"{paths[0]} has {tuple(states[0][k].shape)} {states[0][k].dtype}")
-    mean: dict[str, torch.Tensor] = {}
-    for k, v0 in states[0].items():
-        if v0.is_floating_point():
-            acc = torch.zeros(v0.shape, dtype=torch.float64)
-            for sd in states:
-                acc += sd[k].to(torch.float64)
-            mean[k] = (acc / len(states)).to(v0.dtype).contiguous()
-        else:
-            mean[k] = states[-1][k].contiguous()
+    mean = {k: (torch.stack([sd[k] for sd in states]).to(torch.float64).mean(0).to(v0.dtype)
+                if v0.is_floating_point() else states[-1][k]).contiguous()
+            for k, v0 in states[0].items()}
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_file(mean, str(out), metadata={"config": metas[0]["config"],

@@ -191,16 +191,13 @@ def _cmd_select(args: argparse.Namespace) -> int:
 def _cmd_average(args: argparse.Namespace) -> int:
     from policy.average import average_weights
 
-    if len(args.src) < 2:
-        raise UsageError("--from: give at least two weight files to average")
     for p in args.src:
         _load_checkpoint(p, "--from")
     dst = check_output_file(args.out, "--out")
     try:
         average_weights(args.src, dst)
-    except ValueError as exc:  # other configs, keys or shapes
+    except ValueError as exc:  # fewer than two files; other configs, keys or shapes
         raise UsageError(f"--from: {exc}") from None
-    _load_checkpoint(str(dst), "--out")
     print(f"wrote {dst}: the mean of {len(args.src)} weight files ({dst.stat().st_size / 1e6:.2f} MB)")
     return 0
 
