@@ -132,7 +132,8 @@ def _cmd_dagger(args: argparse.Namespace) -> int:
                        attempts_per_slot=args.attempts_per_slot, max_steps_per_epoch=args.max_steps,
                        threads=args.threads, expert=args.expert, hint=args.hint, lr=args.lr,
                        dagger_repeat=args.dagger_repeat, beta=args.beta, collect_only=args.collect_only,
-                       success_labels=args.success_labels, layout_seed=args.layout_seed)
+                       success_labels=args.success_labels, layout_seed=args.layout_seed,
+                       attempts=args.attempts)
     if min(args.rounds, args.attempts_per_slot, args.threads) < 1 or (args.max_steps is not None
                                                                          and args.max_steps < 1):
         raise UsageError("--rounds, --attempts-per-slot, --threads and --max-steps must be >= 1")
@@ -313,6 +314,9 @@ def _parser() -> argparse.ArgumentParser:
                         "(filtered self-imitation: the expert's labels only where the policy fails)")
     d.add_argument("--layout-seed", type=int, default=3000,
                    help="layout seed of the first iteration (each further one adds 100); >= 16")
+    d.add_argument("--attempts", default="all", choices=["all", "blocked"],
+                   help="which training attempts an iteration drives: all, or only those whose layout blocks "
+                        "the staged demonstrator's plain staging swing (sim.layout_features)")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     c = sub.add_parser("select", help="checkpoints side by side, closed loop, on layout sets other than seed 0",

@@ -17,7 +17,12 @@ rollout parks keeps the tokens that drove it (the policy's own, or the expert's 
 decision) as its labels, and only the attempts it does not park get the expert's: fine-tuning then
 pulls the weights toward the expert only where they fail, not on the states where the policy
 already parks in its own way. The tokens are stored as decoded (``tokenize(detokenize(t))`` is not
-always ``t``). The new shards are written
+always ``t``).
+
+With ``attempts="blocked"`` an iteration drives only the attempts whose layout blocks the staged
+demonstrator's plain staging swing (:attr:`sim.layout_features.AttemptFeatures.staging_blocked`):
+the kind the shipped weights park least often (docs/policy.md, "What makes a layout set hard"), so
+a collection can add states of that kind without adding more of the others. The new shards are written
 next to copies of the old ones, and the model is fine-tuned on all of them with the training
 recipe (policy.train) from the current weights.
 """
@@ -63,6 +68,7 @@ class DaggerConfig:
     beta: float = 0.0  # probability that a rollout decision is the expert's (Ross et al. 2011's mixture)
     collect_only: bool = False  # add the rounds' shards, all driven by `checkpoint`, without fine-tuning
     success_labels: str = "expert"  # or "policy": parked attempts keep their own tokens (module docstring)
+    attempts: str = "all"  # or "blocked": only attempts whose layout blocks the plain staging swing
 
 
 class _Labelled:
@@ -140,6 +146,15 @@ def _plans(expert, world, i: int) -> bool:
     return True
 
 
+def _chosen(lot, attempts: list, which: str) -> list:
+    """The attempts an iteration drives: all of them, or those whose staging swing is blocked."""
+    if which == "all":
+        return attempts
+    from sim.layout_features import attempt_features
+
+    return [a for a, f in zip(attempts, attempt_features(lot, attempts), strict=True) if f.staging_blocked]
+
+
 def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     from policy.data import make_expert
     from policy.sim_policy import TransformerPolicy, load_model
@@ -152,6 +167,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
 
     if cfg.success_labels not in ("expert", "policy"):
         raise ValueError(f"success_labels must be 'expert' or 'policy', not {cfg.success_labels!r}")
+    if cfg.attempts not in ("all", "blocked"):
+        raise ValueError(f"attempts must be 'all' or 'blocked', not {cfg.attempts!r}")
     out = Path(cfg.out)
     data_out = out / "data"
     data_out.mkdir(parents=True, exist_ok=True)
@@ -170,7 +187,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
         history = json.loads(previous.read_text())["history"]
     for it in range(first, first + cfg.rounds):
         model = load_model(checkpoint)
-        attempts = training_attempts(lot, 1, cfg.attempts_per_slot, cfg.layout_seed + 100 * it)
+        attempts = _chosen(lot, training_attempts(lot, 1, cfg.attempts_per_slot, cfg.layout_seed + 100 * it),
+                           cfg.attempts)
         world = BatchWorld.build(lot, attempts)
         expert = make_expert(cfg.expert)
         plannable = [i for i in range(world.n) if _plans(expert, world, i)]
@@ -207,7 +225,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                                     dagger_repeat=cfg.dagger_repeat),
                         progress=progress)["val"]
             checkpoint = str(run_dir / "best.safetensors")
-        history.append({"iteration": it, "rollout_tsr_training_split": tsr, "new_samples": int(fut.shape[0]),
+        history.append({"iteration": it, "attempts": len(attempts), "rollout_tsr_training_split": tsr,
+                        "new_samples": int(fut.shape[0]),
                         "own_label_samples": int(np.isin(s["lane"], list(own)).sum()),
                         "val": val, "checkpoint": checkpoint})
         # written after every iteration, so an interrupted run keeps its history

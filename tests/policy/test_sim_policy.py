@@ -288,3 +288,21 @@ def test_dagger_success_labels_keep_the_driven_tokens_of_parked_lanes_only() -> 
         # without own lanes every label is the expert's (the default, Ross et al.)
         np.testing.assert_array_equal(_samples(drv.rows)["tokens"],
                                       np.broadcast_to(expert_tok, s["tokens"].shape))
+
+
+def test_dagger_blocked_attempts_are_exactly_the_blocked_swings_of_the_round() -> None:
+    """attempts="blocked" keeps, in order, the attempts whose plain staging swing is blocked
+    (sim.layout_features), and only those; "all" keeps every attempt; other names are refused."""
+    from policy.dagger import DaggerConfig, _chosen, dagger
+    from sim.layout_features import attempt_features
+    from sim.record import training_attempts
+
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    attempts = training_attempts(lot, 1, 2, 9000 + 100 * 12)
+    feats = attempt_features(lot, attempts)
+    blocked = _chosen(lot, attempts, "blocked")
+    assert 0 < len(blocked) < len(attempts)  # this round has both kinds
+    assert blocked == [a for a, f in zip(attempts, feats, strict=True) if f.staging_blocked]
+    assert _chosen(lot, attempts, "all") == attempts
+    with pytest.raises(ValueError, match="attempts must be"):
+        dagger(DaggerConfig(attempts="some"), progress=False)
