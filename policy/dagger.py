@@ -177,6 +177,7 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     for sh in manifest["shards"]:
         if (src / sh["file"]).resolve() != (data_out / sh["file"]).resolve():
             shutil.copyfile(src / sh["file"], data_out / sh["file"])
+    (data_out / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
     # continuing on a folder that already holds DAgger shards: number on from them, new seeds
     first = sum(1 for sh in manifest["shards"] if sh["file"].startswith("train-dagger"))
     lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
@@ -185,16 +186,24 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     history: list[dict[str, object]] = []
     if first and previous.is_file():
         history = json.loads(previous.read_text())["history"]
+        first += sum(1 for h in history if h.get("new_samples") == 0)  # rounds that wrote no shard
     for it in range(first, first + cfg.rounds):
         model = load_model(checkpoint)
         attempts = _chosen(lot, training_attempts(lot, 1, cfg.attempts_per_slot, cfg.layout_seed + 100 * it),
                            cfg.attempts)
-        world = BatchWorld.build(lot, attempts)
         expert = make_expert(cfg.expert)
-        plannable = [i for i in range(world.n) if _plans(expert, world, i)]
-        if len(plannable) < world.n:  # a start pose the expert cannot park from labels nothing
-            attempts = [attempts[i] for i in plannable]
+        if attempts:
             world = BatchWorld.build(lot, attempts)
+            plannable = [i for i in range(world.n) if _plans(expert, world, i)]
+            if len(plannable) < world.n:  # a start pose the expert cannot park from labels nothing
+                attempts = [attempts[i] for i in plannable]
+                world = BatchWorld.build(lot, attempts) if attempts else world
+        if not attempts:  # e.g. attempts="blocked" on layouts where every staging swing is open
+            history.append({"iteration": it, "attempts": 0, "rollout_tsr_training_split": None,
+                            "new_samples": 0, "own_label_samples": 0, "val": None, "checkpoint": checkpoint})
+            previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
+                                           indent=2) + "\n")
+            continue
         drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert, cfg.hint, cfg.hint_max_m,
                         beta=cfg.beta, seed=cfg.seed + it)
         res = run_batch(world, drv)

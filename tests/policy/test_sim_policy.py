@@ -306,3 +306,68 @@ def test_dagger_blocked_attempts_are_exactly_the_blocked_swings_of_the_round() -
     assert _chosen(lot, attempts, "all") == attempts
     with pytest.raises(ValueError, match="attempts must be"):
         dagger(DaggerConfig(attempts="some"), progress=False)
+
+
+def test_dagger_round_without_attempts_writes_no_shard_and_numbers_on(tmp_path, monkeypatch) -> None:
+    """A round left with no attempt (attempts="blocked" where every staging swing is open) is
+    recorded with 0 attempts and 0 samples, writes no shard and leaves the manifest as it was."""
+    import json
+
+    import policy.dagger as dg
+
+    data = tmp_path / "data"
+    data.mkdir()
+    manifest = {"shards": [], "samples": {"train": 0, "val": 0}}
+    (data / "manifest.json").write_text(json.dumps(manifest))
+    seeds: list[int] = []
+
+    def no_attempts(lot, attempts, which):  # records the round's layout seed through the attempts
+        seeds.append(attempts[0].seed)
+        return []
+
+    monkeypatch.setattr(dg, "_chosen", no_attempts)
+    cfg = dg.DaggerConfig(data=str(data), checkpoint=str(DEFAULT_CHECKPOINT), out=str(tmp_path / "dg"),
+                          rounds=2, attempts_per_slot=1, collect_only=True, attempts="blocked")
+    res = dg.dagger(cfg, progress=False)
+    assert [(h["iteration"], h["attempts"], h["new_samples"]) for h in res["history"]] == [(0, 0, 0), (1, 0, 0)]
+    assert res["final"] == str(DEFAULT_CHECKPOINT)
+    assert sorted(p.name for p in (tmp_path / "dg" / "data").iterdir()) == ["manifest.json"]
+    assert json.loads((tmp_path / "dg" / "data" / "manifest.json").read_text()) == manifest
+    assert seeds[1] != seeds[0]  # each round its own layouts
+
+
+def test_dagger_continued_run_numbers_on_past_rounds_that_wrote_no_shard(tmp_path, monkeypatch) -> None:
+    """Continuing a folder whose history holds a round without a shard: the next round is numbered
+    after every recorded round (no shard name, layout seed or policy seed is reused)."""
+    import json
+
+    import policy.dagger as dg
+
+    out = tmp_path / "dg"
+    data = out / "data"
+    data.mkdir(parents=True)
+    (data / "train-dagger00.npz").write_bytes(b"round 0's shard")
+    manifest = {"shards": [{"split": "train", "file": "train-dagger00.npz", "samples": 10}],
+                "samples": {"train": 10, "val": 0}}
+    (data / "manifest.json").write_text(json.dumps(manifest))
+    old = [{"iteration": 0, "attempts": 5, "new_samples": 10}, {"iteration": 1, "attempts": 0, "new_samples": 0}]
+    (out / "dagger.json").write_text(json.dumps({"history": old}))
+    seeds: list[int] = []
+
+    def no_attempts(lot, attempts, which):
+        seeds.append(attempts[0].seed)
+        return []
+
+    monkeypatch.setattr(dg, "_chosen", no_attempts)
+    cfg = dg.DaggerConfig(data=str(data), checkpoint=str(DEFAULT_CHECKPOINT), out=str(out), rounds=1,
+                          attempts_per_slot=1, collect_only=True, layout_seed=5000)
+    res = dg.dagger(cfg, progress=False)
+    assert [h["iteration"] for h in res["history"]] == [0, 1, 2]
+    assert (data / "train-dagger00.npz").read_bytes() == b"round 0's shard"
+    probe: list[int] = []
+    from sim.record import training_attempts
+    from sim.world import load_lot
+
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    probe.append(training_attempts(lot, 1, 1, 5000 + 100 * 2)[0].seed)
+    assert seeds == probe
