@@ -155,6 +155,13 @@ def _chosen(lot, attempts: list, which: str) -> list:
     return [a for a, f in zip(attempts, attempt_features(lot, attempts), strict=True) if f.staging_blocked]
 
 
+def _record(path: Path, cfg: DaggerConfig, history: list, checkpoint: str, entry: dict) -> None:
+    """Append a round's entry and rewrite the history file after every round, so an interrupted run
+    keeps its history (and a continued one numbers on from it)."""
+    history.append(entry)
+    path.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint}, indent=2) + "\n")
+
+
 def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
     from policy.data import make_expert
     from policy.sim_policy import TransformerPolicy, load_model
@@ -199,10 +206,9 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                 attempts = [attempts[i] for i in plannable]
                 world = BatchWorld.build(lot, attempts) if attempts else world
         if not attempts:  # e.g. attempts="blocked" on layouts where every staging swing is open
-            history.append({"iteration": it, "attempts": 0, "rollout_tsr_training_split": None,
-                            "new_samples": 0, "own_label_samples": 0, "val": None, "checkpoint": checkpoint})
-            previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
-                                           indent=2) + "\n")
+            _record(previous, cfg, history, checkpoint,
+                    {"iteration": it, "attempts": 0, "rollout_tsr_training_split": None, "new_samples": 0,
+                     "own_label_samples": 0, "val": None, "checkpoint": checkpoint})
             continue
         drv = _Labelled(TransformerPolicy(model, seed=cfg.seed + it), expert, cfg.hint, cfg.hint_max_m,
                         beta=cfg.beta, seed=cfg.seed + it)
@@ -234,13 +240,10 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
                                     dagger_repeat=cfg.dagger_repeat),
                         progress=progress)["val"]
             checkpoint = str(run_dir / "best.safetensors")
-        history.append({"iteration": it, "attempts": len(attempts), "rollout_tsr_training_split": tsr,
-                        "new_samples": int(fut.shape[0]),
-                        "own_label_samples": int(np.isin(s["lane"], list(own)).sum()),
-                        "val": val, "checkpoint": checkpoint})
-        # written after every iteration, so an interrupted run keeps its history
-        previous.write_text(json.dumps({"config": cfg.__dict__, "history": history, "final": checkpoint},
-                                       indent=2) + "\n")
+        _record(previous, cfg, history, checkpoint,
+                {"iteration": it, "attempts": len(attempts), "rollout_tsr_training_split": tsr,
+                 "new_samples": int(fut.shape[0]), "own_label_samples": int(np.isin(s["lane"], list(own)).sum()),
+                 "val": val, "checkpoint": checkpoint})
     result = {"config": cfg.__dict__, "history": history, "final": checkpoint}
     (out / "dagger.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
