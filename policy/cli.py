@@ -98,7 +98,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       max_steps_per_epoch=args.max_steps, init=args.init, hint_jitter_m=args.hint_jitter,
                       start_repeat=args.start_repeat, hint_jitter_p=args.hint_jitter_p,
                       dagger_repeat=args.dagger_repeat, snapshot_every=args.snapshot_every,
-                      warmup_steps=args.warmup_steps,
+                      warmup_steps=args.warmup_steps, lr_schedule=args.lr_schedule,
                       train_only=tuple(args.train_only) if args.train_only else None,
                       distill_from=args.distill_from)
     try:
@@ -265,6 +265,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="also write the weights every N steps to OUT/snapshots/ (closed-loop selection)")
     t.add_argument("--warmup-steps", type=int, default=0, metavar="N",
                    help="linear learning-rate warm-up over the first N steps (fine-tuning from --init)")
+    t.add_argument("--lr-schedule", choices=("epoch", "step"), default="epoch",
+                   help="epoch: cosine with T_max = epochs, stepped per epoch (reference; one epoch = constant "
+                        "rate); step: cosine to 0 over the run's optimiser steps")
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     t.add_argument("--init", default=None, help="start from these weights (safetensors) instead of the init")
     t.add_argument("--start-repeat", type=int, default=0,

@@ -3,8 +3,9 @@
 * loss = CE over the 14 decoder positions vs ``gt[:, 1:]`` (PAD ignored) + CE of the segmentation
   with class weights [1, 2, 2]; no depth loss (no cameras);
 * Adam (0.9, 0.999), learning rate 7.5e-5, weight decay 1e-4, batch 16, cosine annealing with
-  T_max = epochs stepped per epoch; seeds fixed (torch 42 like Lightning's seed_everything(42),
-  the target-channel noise from its own generator);
+  T_max = epochs stepped per epoch (beyond the reference, ``lr_schedule="step"``: cosine to 0 over
+  the run's optimiser steps, so a one-epoch fine-tune anneals too); seeds fixed (torch 42 like
+  Lightning's seed_everything(42), the target-channel noise from its own generator);
 * validation as the reference: SmoothL1 on the detokenised signed acceleration (brake negative)
   and steer, CE on reverse with the probabilities summed over tokens < 101 vs >= 101, plus the
   segmentation CE; the sum is ``val_loss``, the checkpoint monitor;
@@ -34,7 +35,7 @@ from policy.data import DAGGER_EPISODE_BASE, Dataset, load_split
 from policy.model import ParkingModel
 from policy.tokenizer import PAD
 
-__all__ = ["TrainConfig", "batch_tensors", "losses", "train"]
+__all__ = ["LR_SCHEDULES", "TrainConfig", "batch_tensors", "cosine_factor", "losses", "train"]
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,23 @@ class TrainConfig:
     # every weight by about lr whatever its gradient; the warm-up makes them small (measured: it did not
     # keep the shipped weights' closed-loop TSR, docs/policy.md "How fast a fine-tune ..."). 0: off.
     warmup_steps: int = 0
+    # "epoch": the reference's cosine annealing, T_max = epochs, stepped once per epoch (a one-epoch
+    # run is at constant rate). "step": cosine from lr to 0 over the run's optimiser steps
+    # (epochs x steps per epoch), set before every update and times the warm-up factor, so a
+    # one-epoch fine-tune anneals too; --resume continues it from the saved step.
+    lr_schedule: str = "epoch"
+
+
+LR_SCHEDULES = ("epoch", "step")
+
+
+def cosine_factor(step: int, total_steps: int) -> float:
+    """Learning-rate factor of the optimiser update number ``step`` (1-based) of ``total_steps``
+    under per-step cosine annealing to 0: 1 at the first update, (1 + cos(pi (step - 1) / total)) / 2
+    after (PyTorch's CosineAnnealingLR with T_max = total_steps, eta_min = 0, stepped per update)."""
+    if total_steps <= 0:
+        return 1.0
+    return 0.5 * (1.0 + math.cos(math.pi * min(step - 1, total_steps) / total_steps))
 
 
 def warmup_factor(step: int, warmup_steps: int) -> float:
@@ -263,6 +281,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         teacher.eval()
         for p in teacher.parameters():
             p.requires_grad_(False)
+    if cfg.lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {cfg.lr_schedule!r}")
     params = _trainable(model, cfg.train_only)
     opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
@@ -276,6 +296,10 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         torch.set_rng_state(ck["rng"]["torch"])
         start_epoch, step, best, log = ck["epoch"] + 1, ck["step"], ck["best"], ck["log"]
     _set_train_mode(model, cfg.train_only)
+    per_epoch = len(_epoch_indices(train_ds, cfg)) // cfg.batch
+    if cfg.max_steps_per_epoch is not None:
+        per_epoch = min(per_epoch, cfg.max_steps_per_epoch)
+    total_steps = per_epoch * cfg.epochs  # the per-step schedule's horizon
     t_start = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         rng = np.random.default_rng(cfg.seed * 1000 + epoch)  # shuffling and target noise
@@ -284,7 +308,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         if cfg.max_steps_per_epoch is not None:
             nb = min(nb, cfg.max_steps_per_epoch)
         bar = tqdm(range(nb), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress)
-        epoch_lrs = [float(g["lr"]) for g in opt.param_groups] if cfg.warmup_steps > 0 else []
+        per_step = cfg.lr_schedule == "step"
+        epoch_lrs = [float(g["lr"]) for g in opt.param_groups] if cfg.warmup_steps > 0 or per_step else []
         run: dict[str, float] = {}
         for b in bar:
             idx = order[b * cfg.batch:(b + 1) * cfg.batch]
@@ -303,6 +328,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
             res["loss"].backward()
             if epoch_lrs:
                 f = warmup_factor(step + 1, cfg.warmup_steps)
+                if per_step:
+                    f *= cosine_factor(step + 1, total_steps)
                 for g, lr in zip(opt.param_groups, epoch_lrs, strict=True):
                     g["lr"] = lr * f
             opt.step()
@@ -321,7 +348,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         if epoch_lrs:  # the schedule steps from the epoch's own rate, not the warmed-up one
             for g, lr in zip(opt.param_groups, epoch_lrs, strict=True):
                 g["lr"] = lr
-        sched.step()
+        if not per_step:
+            sched.step()
         val = evaluate_val(model, val_ds, cfg)
         log.append({"kind": "val", "step": step, "epoch": epoch + 1, **val,
                     "wall_s": time.perf_counter() - t_start})

@@ -154,6 +154,50 @@ def test_warmup_ramps_the_learning_rate_then_hands_back_to_the_schedule(tiny_dat
     assert lr[30] == pytest.approx(0.5e-3 * 30 / 40) and lr[40] == pytest.approx(0.5e-3)
 
 
+def test_per_step_cosine_anneals_a_one_epoch_run_and_resume_continues_it(tiny_data: Path, tmp_path: Path) -> None:
+    import math
+
+    from policy.train import cosine_factor
+
+    assert cosine_factor(1, 40) == 1.0 and cosine_factor(21, 40) == pytest.approx(0.5)
+    assert cosine_factor(40, 40) == pytest.approx(0.5 * (1 + math.cos(math.pi * 39 / 40)))
+    common = {"data": str(tiny_data), "batch": 16, "lr": 1e-3, "max_steps_per_epoch": 20, "val_batches": 1,
+              "lr_schedule": "step"}
+    train(TrainConfig(out=str(tmp_path / "one"), epochs=1, **common), progress=False)
+    rows = [json.loads(x) for x in (tmp_path / "one" / "log.jsonl").read_text().splitlines()]
+    lr = {r["step"]: r["lr"] for r in rows if r["kind"] == "train"}
+    # the "epoch" schedule would hold 1e-3 for the whole single epoch
+    assert lr[10] == pytest.approx(1e-3 * cosine_factor(10, 20))
+    assert lr[20] == pytest.approx(1e-3 * cosine_factor(20, 20))
+    assert lr[20] < 0.01e-3
+    # two epochs run in one go and as one epoch + --resume: the same rates and the same weights
+    train(TrainConfig(out=str(tmp_path / "two"), epochs=2, **common), progress=False)
+    two = [json.loads(x) for x in (tmp_path / "two" / "log.jsonl").read_text().splitlines()]
+    lr2 = {r["step"]: r["lr"] for r in two if r["kind"] == "train"}
+    assert lr2[30] == pytest.approx(1e-3 * cosine_factor(30, 40))
+    import policy.train as train_mod
+
+    class Stop(Exception):
+        pass
+
+    def stop_after_checkpoint(*_: object) -> None:
+        raise Stop  # the first epoch's last.pt is written just before the loss-curve PNG
+
+    rs = tmp_path / "rs"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(train_mod, "_save_png", stop_after_checkpoint)
+        with pytest.raises(Stop):
+            train(TrainConfig(out=str(rs), epochs=2, **common), progress=False)
+    train(TrainConfig(out=str(rs), epochs=2, **common), resume=True, progress=False)
+    resumed = [json.loads(x) for x in (rs / "log.jsonl").read_text().splitlines()]
+    assert {r["step"]: r["lr"] for r in resumed if r["kind"] == "train"} == pytest.approx(lr2)
+    a = torch.load(tmp_path / "two" / "last.pt", weights_only=False)["model"]
+    b = torch.load(rs / "last.pt", weights_only=False)["model"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="lr_schedule"):
+        train(TrainConfig(out=str(tmp_path / "bad"), epochs=1, **{**common, "lr_schedule": "linear"}), progress=False)
+
+
 def test_train_only_unknown_prefix_is_an_error(tiny_data: Path, tmp_path: Path) -> None:
     cfg = TrainConfig(data=str(tiny_data), out=str(tmp_path / "x"), epochs=1, max_steps_per_epoch=1,
                       train_only=("no_such_module",))
