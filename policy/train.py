@@ -300,6 +300,7 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
     if cfg.max_steps_per_epoch is not None:
         per_epoch = min(per_epoch, cfg.max_steps_per_epoch)
     total_steps = per_epoch * cfg.epochs  # the per-step schedule's horizon
+    per_step = cfg.lr_schedule == "step"
     t_start = time.perf_counter()
     for epoch in range(start_epoch, cfg.epochs):
         rng = np.random.default_rng(cfg.seed * 1000 + epoch)  # shuffling and target noise
@@ -308,7 +309,6 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
         if cfg.max_steps_per_epoch is not None:
             nb = min(nb, cfg.max_steps_per_epoch)
         bar = tqdm(range(nb), desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress)
-        per_step = cfg.lr_schedule == "step"
         epoch_lrs = [float(g["lr"]) for g in opt.param_groups] if cfg.warmup_steps > 0 or per_step else []
         run: dict[str, float] = {}
         for b in bar:
