@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from policy.dagger import ATTEMPTS
 from policy.data import EXPERTS
 from pss_spec.clitools import (
     OneLineParser,
@@ -317,9 +318,10 @@ def _parser() -> argparse.ArgumentParser:
                         "(filtered self-imitation: the expert's labels only where the policy fails)")
     d.add_argument("--layout-seed", type=int, default=3000,
                    help="layout seed of the first iteration (each further one adds 100); >= 16")
-    d.add_argument("--attempts", default="all", choices=["all", "blocked"],
-                   help="which training attempts an iteration drives: all, or only those whose layout blocks "
-                        "the staged demonstrator's plain staging swing (sim.layout_features)")
+    d.add_argument("--attempts", default="all", choices=list(ATTEMPTS),
+                   help="which training attempts an iteration drives: all; only those whose layout blocks "
+                        "the staged demonstrator's plain staging swing (sim.layout_features); or only those "
+                        "started past the slot (facing -90 deg) with the swing open")
     d.add_argument("--quiet", action="store_true")
     d.set_defaults(func=_cmd_dagger)
     c = sub.add_parser("select", help="checkpoints side by side, closed loop, on layout sets other than seed 0",

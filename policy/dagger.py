@@ -22,7 +22,10 @@ always ``t``).
 With ``attempts="blocked"`` an iteration drives only the attempts whose layout blocks the staged
 demonstrator's plain staging swing (:attr:`sim.layout_features.AttemptFeatures.staging_blocked`):
 the kind the shipped weights park least often (docs/policy.md, "What makes a layout set hard"), so
-a collection can add states of that kind without adding more of the others. The new shards are written
+a collection can add states of that kind without adding more of the others. With
+``attempts="reverse-open"`` it drives only the attempts that start past their slot, facing -90 deg
+(the protocol's start poses 3-5), where the staging swing is open: where the seventh stage's
+collisions are (docs/policy.md, "Where the failures are"). The new shards are written
 next to copies of the old ones, and the model is fine-tuned on all of them with the training
 recipe (policy.train) from the current weights.
 """
@@ -68,7 +71,7 @@ class DaggerConfig:
     beta: float = 0.0  # probability that a rollout decision is the expert's (Ross et al. 2011's mixture)
     collect_only: bool = False  # add the rounds' shards, all driven by `checkpoint`, without fine-tuning
     success_labels: str = "expert"  # or "policy": parked attempts keep their own tokens (module docstring)
-    attempts: str = "all"  # or "blocked": only attempts whose layout blocks the plain staging swing
+    attempts: str = "all"  # or "blocked" / "reverse-open": only attempts of that kind (ATTEMPTS, module docstring)
 
 
 class _Labelled:
@@ -146,13 +149,20 @@ def _plans(expert, world, i: int) -> bool:
     return True
 
 
+ATTEMPTS = ("all", "blocked", "reverse-open")
+
+
 def _chosen(lot, attempts: list, which: str) -> list:
-    """The attempts an iteration drives: all of them, or those whose staging swing is blocked."""
+    """The attempts an iteration drives: all of them, those whose staging swing is blocked, or the
+    reverse open ones (facing -90 deg, i.e. started past the slot, with the staging swing open)."""
     if which == "all":
         return attempts
     from sim.layout_features import attempt_features
 
-    return [a for a, f in zip(attempts, attempt_features(lot, attempts), strict=True) if f.staging_blocked]
+    feats = attempt_features(lot, attempts)
+    if which == "blocked":
+        return [a for a, f in zip(attempts, feats, strict=True) if f.staging_blocked]
+    return [a for a, f in zip(attempts, feats, strict=True) if not f.staging_blocked and a.yaw0_deg < 0.0]
 
 
 def _record(path: Path, cfg: DaggerConfig, history: list, checkpoint: str, entry: dict) -> None:
@@ -174,8 +184,8 @@ def dagger(cfg: DaggerConfig, *, progress: bool = True) -> dict[str, object]:
 
     if cfg.success_labels not in ("expert", "policy"):
         raise ValueError(f"success_labels must be 'expert' or 'policy', not {cfg.success_labels!r}")
-    if cfg.attempts not in ("all", "blocked"):
-        raise ValueError(f"attempts must be 'all' or 'blocked', not {cfg.attempts!r}")
+    if cfg.attempts not in ATTEMPTS:
+        raise ValueError(f"attempts must be one of {', '.join(ATTEMPTS)}, not {cfg.attempts!r}")
     out = Path(cfg.out)
     data_out = out / "data"
     data_out.mkdir(parents=True, exist_ok=True)

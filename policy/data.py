@@ -224,21 +224,38 @@ def generate(out_dir: Path, cfg: DataConfig | None = None, *, progress: bool = T
 
 
 def load_split(data_dir: Path, split: str, *, verify: bool = True) -> Dataset:
-    """All shards of one split, concatenated (checksums verified against the manifest)."""
+    """All shards of one split, concatenated (checksums verified against the manifest).
+
+    The arrays are allocated once, at the manifest's sample count, and filled shard by shard, so
+    loading peaks at the dataset's size plus one shard, not twice the dataset (a list of parts and
+    their concatenation): a training process on the 57-shard aggregate (612 084 samples) peaks at
+    8.2 GB, where the list-and-concatenate loader peaked at 12.7 GB on 545 243 (docs/policy.md)."""
     data_dir = Path(data_dir)
     manifest = json.loads((data_dir / "manifest.json").read_text())
-    parts: dict[str, list[np.ndarray]] = {k: [] for k in Dataset.__dataclass_fields__}
     side = int(manifest["model"]["bev_size_px"])
-    for sh in manifest["shards"]:
-        if sh["split"] != split:
-            continue
+    shards = [sh for sh in manifest["shards"] if sh["split"] == split]
+    if not shards:
+        raise ValueError(f"{data_dir}: no {split!r} shards")
+    total = sum(int(sh["samples"]) for sh in shards)
+    arrays: dict[str, np.ndarray] = {}
+    at = 0
+    for sh in shards:
         path = data_dir / sh["file"]
         if verify and hashlib.sha256(path.read_bytes()).hexdigest() != sh["sha256"]:
             raise ValueError(f"{path}: checksum differs from the manifest")
         with np.load(path) as z:
-            parts["raster"].append(np.unpackbits(z["raster"], axis=-1, count=side))
+            part = {"raster": np.unpackbits(z["raster"], axis=-1, count=side)}
             for k in ("label", "ego_motion", "target_point", "gt_control", "future", "episode"):
-                parts[k].append(z[k])
-    if not parts["raster"]:
-        raise ValueError(f"{data_dir}: no {split!r} shards")
-    return Dataset(**{k: np.concatenate(v) for k, v in parts.items()})
+                part[k] = z[k]
+        n = int(part["raster"].shape[0])
+        if n != int(sh["samples"]) or any(int(v.shape[0]) != n for v in part.values()):
+            raise ValueError(f"{path}: {n} samples, the manifest says {sh['samples']}")
+        for k, v in part.items():
+            if k not in arrays:
+                arrays[k] = np.empty((total, *v.shape[1:]), dtype=v.dtype)
+            elif v.dtype != arrays[k].dtype or v.shape[1:] != arrays[k].shape[1:]:
+                raise ValueError(f"{path}: {k} is {v.dtype} {v.shape[1:]}, earlier shards "
+                                 f"{arrays[k].dtype} {arrays[k].shape[1:]}")
+            arrays[k][at:at + n] = v
+        at += n
+    return Dataset(**arrays)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -69,6 +70,41 @@ def test_corrupted_shard_is_refused(tiny_data: Path, tmp_path: Path) -> None:
     shard = next(dst.glob("train-*.npz"))
     shard.write_bytes(shard.read_bytes()[:-10] + b"0123456789")
     with pytest.raises(ValueError, match="checksum"):
+        load_split(dst, "train")
+
+
+def test_loading_fills_the_shards_in_manifest_order_and_checks_their_counts(tiny_data: Path, tmp_path: Path) -> None:
+    """load_split allocates once and fills shard by shard: the result is the shards' concatenation,
+    array for array and dtype for dtype; a manifest whose count disagrees with a shard is refused."""
+    import shutil
+
+    dst = tmp_path / "d"
+    shutil.copytree(tiny_data, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    first = next(sh for sh in m["shards"] if sh["split"] == "train")
+    # a second training shard: the first one's samples, reversed, under another name
+    with np.load(dst / first["file"]) as z:
+        rev = {k: z[k][::-1].copy() for k in z.files}
+    np.savez_compressed(dst / "train-extra.npz", **rev)
+    m["shards"].append({"split": "train", "file": "train-extra.npz", "samples": first["samples"],
+                        "sha256": hashlib.sha256((dst / "train-extra.npz").read_bytes()).hexdigest()})
+    (dst / "manifest.json").write_text(json.dumps(m))
+    shards = [sh for sh in m["shards"] if sh["split"] == "train"]
+    ds = load_split(dst, "train")
+    assert len(ds) == sum(sh["samples"] for sh in shards) == len(load_split(tiny_data, "train")) + first["samples"]
+    side = ds.raster.shape[-1]
+    for k in ("raster", "label", "ego_motion", "target_point", "gt_control", "future", "episode"):
+        parts = []
+        for sh in shards:
+            with np.load(dst / sh["file"]) as z:
+                parts.append(np.unpackbits(z[k], axis=-1, count=side) if k == "raster" else z[k])
+        want = np.concatenate(parts)
+        got = getattr(ds, k)
+        assert got.dtype == want.dtype
+        np.testing.assert_array_equal(got, want)
+    m["shards"][-1]["samples"] += 1
+    (dst / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ValueError, match="the manifest says"):
         load_split(dst, "train")
 
 

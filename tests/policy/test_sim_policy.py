@@ -304,8 +304,29 @@ def test_dagger_blocked_attempts_are_exactly_the_blocked_swings_of_the_round() -
     assert 0 < len(blocked) < len(attempts)  # this round has both kinds
     assert blocked == [a for a, f in zip(attempts, feats, strict=True) if f.staging_blocked]
     assert _chosen(lot, attempts, "all") == attempts
-    with pytest.raises(ValueError, match="attempts must be"):
+    with pytest.raises(ValueError, match="attempts must be one of all, blocked, reverse-open"):
         dagger(DaggerConfig(attempts="some"), progress=False)
+
+
+def test_dagger_reverse_open_attempts_face_away_and_have_an_open_swing() -> None:
+    """attempts="reverse-open" keeps, in order, exactly the attempts started past the slot (facing
+    -90 deg) whose staging swing is open: disjoint from "blocked", and with the forward open ones and
+    the blocked ones it makes up the round."""
+    from policy.dagger import _chosen
+    from sim.layout_features import attempt_features
+    from sim.record import training_attempts
+
+    lot = load_lot().with_obstacles(lamp_posts=True, curbs=True)
+    attempts = training_attempts(lot, 1, 2, 9000 + 100 * 12)
+    feats = attempt_features(lot, attempts)
+    rev = _chosen(lot, attempts, "reverse-open")
+    assert rev and all(a.yaw0_deg == -90.0 for a in rev)
+    assert rev == [a for a, f in zip(attempts, feats, strict=True) if a.yaw0_deg < 0 and not f.staging_blocked]
+    blocked = _chosen(lot, attempts, "blocked")
+    assert not set(map(id, rev)) & set(map(id, blocked))
+    forward_open = [a for a, f in zip(attempts, feats, strict=True) if a.yaw0_deg > 0 and not f.staging_blocked]
+    assert forward_open  # the round has forward open poses, which "reverse-open" leaves out
+    assert len(rev) + len(blocked) + len(forward_open) == len(attempts)
 
 
 def test_dagger_round_without_attempts_writes_no_shard_and_numbers_on(tmp_path, monkeypatch) -> None:
