@@ -44,7 +44,9 @@ from policy.bev_input import render_inputs
 from policy.data import DAGGER_EPISODE_BASE, Rows, lane_windows
 from policy.tokenizer import token_sequence, tokenize
 
-__all__ = ["DaggerConfig", "dagger"]
+__all__ = ["ATTEMPTS", "DaggerConfig", "dagger"]
+
+ATTEMPTS = ("all", "blocked", "reverse-open")  # DaggerConfig.attempts: which attempts a round drives (_chosen)
 
 
 @dataclass(frozen=True)
@@ -147,9 +149,6 @@ def _plans(expert, world, i: int) -> bool:
     except PlanningFailed:
         return False
     return True
-
-
-ATTEMPTS = ("all", "blocked", "reverse-open")
 
 
 def _chosen(lot, attempts: list, which: str) -> list:

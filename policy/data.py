@@ -248,7 +248,9 @@ def load_split(data_dir: Path, split: str, *, verify: bool = True) -> Dataset:
             for k in ("label", "ego_motion", "target_point", "gt_control", "future", "episode"):
                 part[k] = z[k]
         n = int(part["raster"].shape[0])
-        if n != int(sh["samples"]) or any(int(v.shape[0]) != n for v in part.values()):
+        if any(int(v.shape[0]) != n for v in part.values()):
+            raise ValueError(f"{path}: its arrays differ in length ({n} rasters)")
+        if n != int(sh["samples"]):
             raise ValueError(f"{path}: {n} samples, the manifest says {sh['samples']}")
         for k, v in part.items():
             if k not in arrays:
