@@ -158,10 +158,10 @@ def _chosen(lot, attempts: list, which: str) -> list:
         return attempts
     from sim.layout_features import attempt_features
 
-    feats = attempt_features(lot, attempts)
-    if which == "blocked":
-        return [a for a, f in zip(attempts, feats, strict=True) if f.staging_blocked]
-    return [a for a, f in zip(attempts, feats, strict=True) if not f.staging_blocked and a.yaw0_deg < 0.0]
+    if which == "reverse-open":  # the heading first: the staging search only for those attempts
+        attempts = [a for a in attempts if a.yaw0_deg < 0.0]
+    blocked = which == "blocked"
+    return [a for a, f in zip(attempts, attempt_features(lot, attempts), strict=True) if f.staging_blocked == blocked]
 
 
 def _record(path: Path, cfg: DaggerConfig, history: list, checkpoint: str, entry: dict) -> None:
