@@ -88,6 +88,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
     at_least("--hint-jitter", args.hint_jitter, 0.0)
     if not 0.0 <= args.hint_jitter_p <= 1.0:
         raise UsageError(f"--hint-jitter-p must be within [0, 1], got {args.hint_jitter_p}")
+    if not 0.0 <= args.mirror_p <= 1.0:
+        raise UsageError(f"--mirror-p must be within [0, 1], got {args.mirror_p}")
     if args.train_only is not None and args.init is None:
         raise UsageError("--train-only fine-tunes part of a trained model: give --init")
     if args.init is not None:
@@ -101,7 +103,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                       dagger_repeat=args.dagger_repeat, snapshot_every=args.snapshot_every,
                       warmup_steps=args.warmup_steps, lr_schedule=args.lr_schedule,
                       train_only=tuple(args.train_only) if args.train_only else None,
-                      distill_from=args.distill_from)
+                      distill_from=args.distill_from, mirror_p=args.mirror_p)
     try:
         summary = train(cfg, resume=args.resume, progress=not args.quiet)
     except ValueError as exc:
@@ -163,15 +165,16 @@ def _seed_list(text: str) -> tuple[int, ...]:
 
 def _cmd_select(args: argparse.Namespace) -> int:
     from policy.select import SelectConfig, select
-    from policy.sim_policy import DEFAULT_CHECKPOINT
+    from policy.sim_policy import DEFAULT_CHECKPOINT, ensemble_members
 
     seeds = _seed_list(args.seeds)
     at_least("--tasks", args.tasks, 1)
     at_least("--attempts-per-slot", args.attempts_per_slot, 2)
     at_least("--threads", args.threads, 1)
     cks = tuple(str(DEFAULT_CHECKPOINT) if c == "shipped" else c for c in args.checkpoints)
-    for c in cks:
-        _load_checkpoint(c, "--checkpoints")
+    for c in cks:  # "A+B": an ensemble (policy.sim_policy.ensemble_members); every member must load
+        for member in ensemble_members(c):
+            _load_checkpoint(str(member or DEFAULT_CHECKPOINT), "--checkpoints")
     out = _out_dir(args.out)
     cfg = SelectConfig(checkpoints=cks, seeds=seeds, tasks=args.tasks, attempts_per_slot=args.attempts_per_slot,
                        threads=args.threads)
@@ -278,6 +281,9 @@ def _parser() -> argparse.ArgumentParser:
                         "metres per axis")
     t.add_argument("--hint-jitter-p", type=float, default=0.5,
                    help="share of the training samples whose hint --hint-jitter moves")
+    t.add_argument("--mirror-p", type=float, default=0.0,
+                   help="share of the training samples mirrored across the ego car's axis (raster, label, "
+                        "target, lateral acceleration; steer tokens s -> 200 - s); 0: off, the reference")
     t.add_argument("--distill-from", default=None, metavar="WEIGHTS",
                    help="control loss = KL from these frozen weights' control (learning without forgetting) "
                         "instead of the expert's tokens; the segmentation loss is unchanged")
@@ -327,7 +333,8 @@ def _parser() -> argparse.ArgumentParser:
     c = sub.add_parser("select", help="checkpoints side by side, closed loop, on layout sets other than seed 0",
                        formatter_class=fmt)
     c.add_argument("--checkpoints", nargs="+", default=["shipped"], metavar="FILE",
-                   help="safetensors weights; 'shipped' is the packaged file; the first is the baseline")
+                   help="safetensors weights; 'shipped' is the packaged file; A+B+C an ensemble of the three "
+                        "(the argmax of their mean token distribution); the first is the baseline")
     c.add_argument("--seeds", default="1-5", help="layout sets, e.g. 1-5 or 1,3,6-10 (never 0)")
     c.add_argument("--out", default="out/select", help="select.csv, attempts.csv, select.json, select.png")
     c.add_argument("--tasks", type=int, default=None, help="first N target slots only (smoke runs)")

@@ -30,6 +30,7 @@ The model itself is not modified; training and the released decoding loop keep u
 from __future__ import annotations
 
 import copy
+from collections.abc import Generator
 from typing import Any
 
 import torch
@@ -275,7 +276,10 @@ class _CachedDecoder(nn.Module):
                         lay.norm3.weight, lay.norm3.bias))
         return out
 
-    def forward(self, memory: torch.Tensor, steps: int) -> torch.Tensor:
+    def steps(self, memory: torch.Tensor, steps: int) -> Generator[torch.Tensor, torch.Tensor, None]:
+        """The decoding loop as a generator: yields the output logits (B, 204) of each position and
+        takes the token chosen there (B, 1) by ``send``; so several decoders (an ensemble's members)
+        can decode one shared sequence. ``forward`` drives it with the released greedy choice."""
         b, d, h = memory.shape[0], self.d, self.heads
         dh, eps = d // h, self.layers[0].norm1.eps
         weights = self._weights()
@@ -303,12 +307,23 @@ class _CachedDecoder(nn.Module):
                 a = F.scaled_dot_product_attention(q, *cross[j])
                 x = F.layer_norm(x + F.linear(a.transpose(1, 2).reshape(b, 1, d), wco, bco), (d,), g2, e2, eps)
                 x = F.layer_norm(x + F.linear(F.relu_(F.linear(x, w1, b1)), w2, b2), (d,), g3, e3, eps)
-            # softmax before argmax as the released loop: ties after rounding resolve the same way
-            nxt = self.output(x[:, 0]).softmax(dim=-1).argmax(dim=-1, keepdim=True)
+            nxt = yield self.output(x[:, 0])
             seq = torch.cat([seq, nxt], dim=1)
             if pad_mask is not None or bool((nxt == PAD).any()):
                 pad_mask = torch.zeros(seq.shape, dtype=x.dtype).masked_fill(seq == PAD, float("-inf"))[:, None, None]
-        return seq
+
+    def forward(self, memory: torch.Tensor, steps: int) -> torch.Tensor:
+        seq = torch.full((memory.shape[0], 1), BOS, dtype=torch.long)
+        gen = self.steps(memory, steps)
+        logits = next(gen)
+        while True:
+            # softmax before argmax as the released loop: ties after rounding resolve the same way
+            nxt = logits.softmax(dim=-1).argmax(dim=-1, keepdim=True)
+            seq = torch.cat([seq, nxt], dim=1)
+            try:
+                logits = gen.send(nxt)
+            except StopIteration:
+                return seq
 
 
 class FastPredictor(nn.Module):

@@ -15,6 +15,7 @@ reproducible and rounds still differ.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -22,15 +23,18 @@ import torch
 
 from policy.bev_input import render_inputs
 from policy.decision_memo import DecisionMemo, world_digest
+from policy.ensemble import EnsemblePredictor
 from policy.faults import FaultConfig, apply_raster_faults, fault_config
 from policy.inference import FastPredictor
 from policy.model import ParkingModel
 from policy.target import draw_target_noise, track_target
 from policy.tokenizer import detokenize
 
-__all__ = ["DEFAULT_CHECKPOINT", "TARGET_MODES", "TransformerPolicy", "make_policy"]
+__all__ = ["DEFAULT_CHECKPOINT", "ENSEMBLE_SEP", "TARGET_MODES", "TransformerPolicy", "ensemble_members", "make_policy"]
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "weights" / "bev_small.safetensors"
+#: ``make_policy(checkpoint="A+B+C")``: an ensemble of the three files (policy.ensemble)
+ENSEMBLE_SEP = "+"
 #: where the target point fed to the model comes from (TransformerPolicy's ``target``)
 TARGET_MODES = ("tracked", "ground_truth", "oracle_segmentation")
 
@@ -40,7 +44,7 @@ class TransformerPolicy:
 
     def __init__(self, model: ParkingModel, *, faults: FaultConfig | None = None, seed: int = 0,
                  threads: int | None = 2, target: str = "tracked", memo: DecisionMemo | None = None,
-                 fast: bool = True) -> None:
+                 fast: bool = True, members: Sequence[ParkingModel] = ()) -> None:
         """``target``: "tracked" (the reference: the model's own segmentation after the first
         decision), "ground_truth" (every decision; reference 9.9's alternative, a diagnostic) or
         "oracle_segmentation" (a diagnostic: tracked with the reference's arithmetic, one decision
@@ -51,7 +55,10 @@ class TransformerPolicy:
         runs the network.
         ``fast``: decide with ``policy.inference.FastPredictor`` (the same function with folded
         BatchNorm, channels-last convolutions and batch-first attention; identical tokens in the
-        tests, logits to float32 rounding); False: the training module's own ``predict``."""
+        tests, logits to float32 rounding); False: the training module's own ``predict``.
+        ``members``: more models of the same configuration; the policy then decides with
+        ``policy.ensemble.EnsemblePredictor`` of ``model`` and them (the argmax of their mean token
+        distribution, the target tracked on their mean segmentation)."""
         if target not in TARGET_MODES:
             raise ValueError(f"target must be one of {', '.join(TARGET_MODES)}, not {target!r}")
         self.target = target
@@ -66,7 +73,11 @@ class TransformerPolicy:
         self.last_infer_s = 0.0
         self.last_tokens = np.zeros((0, 3), np.int64)  # [a, s, r] of the last act()'s lanes
         self.memo = memo
-        self.predictor: ParkingModel | FastPredictor = FastPredictor(self.model) if fast else self.model
+        self.predictor: ParkingModel | FastPredictor | EnsemblePredictor
+        if members:
+            self.predictor = EnsemblePredictor([self.model, *(m.eval() for m in members)])
+        else:
+            self.predictor = FastPredictor(self.model) if fast else self.model
 
     # -- BatchPolicy -----------------------------------------------------------------------------
     def reset(self, world, lanes: np.ndarray) -> None:
@@ -222,15 +233,30 @@ def load_model(path: str | Path | None = None) -> ParkingModel:
     return model.eval()
 
 
+def ensemble_members(checkpoint: str | Path | None) -> list[Path | None]:
+    """The files of a checkpoint argument: ``"A+B+C"`` (``ENSEMBLE_SEP``) names an ensemble of
+    three, unless a file of that very name exists; ``"shipped"`` in an ensemble is the packaged
+    file; None is the packaged file alone."""
+    if checkpoint is None:
+        return [None]
+    text = str(checkpoint)
+    if ENSEMBLE_SEP not in text or Path(text).is_file():
+        return [Path(text)]
+    return [None if part == "shipped" else Path(part) for part in text.split(ENSEMBLE_SEP)]
+
+
 def make_policy(faults: str | None = None, seed: int = 0, checkpoint: str | Path | None = None,
                 target: str = "tracked", memo: bool | DecisionMemo = False, fast: bool = True) -> TransformerPolicy:
     """The factory ``pss-sim eval --policy transformer`` and ``pss-eval`` (with ``memo``) call.
 
+    ``checkpoint``: a safetensors file, None for the packaged one, or ``"A+B+C"`` for an ensemble
+    (:func:`ensemble_members`).
     ``memo``: True for a memo of this policy's own, or a :class:`DecisionMemo` to share. Its
     values are a function of its keys for one set of weights and one ``target`` mode whatever
     the perception faults and the seed (the fault and noise draws are in the key, the
     ``mask_loss_edge`` fault acts on the looked-up value), so policies with the same checkpoint
     and target mode may share one."""
     shared = memo if isinstance(memo, DecisionMemo) else (DecisionMemo() if memo else None)
-    return TransformerPolicy(load_model(checkpoint), faults=fault_config(faults), seed=seed, target=target,
-                             memo=shared, fast=fast)
+    first, *rest = (load_model(p) for p in ensemble_members(checkpoint))
+    return TransformerPolicy(first, faults=fault_config(faults), seed=seed, target=target,
+                             memo=shared, fast=fast, members=rest)

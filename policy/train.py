@@ -30,6 +30,7 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from policy.augment import mirror_batch
 from policy.config import CONFIGS
 from policy.data import DAGGER_EPISODE_BASE, Dataset, load_split
 from policy.model import ParkingModel
@@ -87,6 +88,10 @@ class TrainConfig:
     # (epochs x steps per epoch), set before every update and times the warm-up factor, so a
     # one-epoch fine-tune anneals too; --resume continues it from the saved step.
     lr_schedule: str = "epoch"
+    # each training sample is mirrored across the ego car's axis with this probability
+    # (policy.augment.mirror_batch: raster, label, target and lateral acceleration reflected, steer
+    # tokens s -> 200 - s); not in the reference recipe. 0: off (and no random draw).
+    mirror_p: float = 0.0
 
 
 LR_SCHEDULES = ("epoch", "step")
@@ -319,6 +324,8 @@ def train(cfg: TrainConfig, *, resume: bool = False, progress: bool = True) -> d
                 off = torch.from_numpy(rng.uniform(-cfg.hint_jitter_m, cfg.hint_jitter_m, (len(idx), 2))).float()
                 batch["target_point"] = batch["target_point"].clone()
                 batch["target_point"][:, :2] += off * move[:, None]
+            if cfg.mirror_p > 0:
+                batch = mirror_batch(batch, torch.from_numpy(rng.random(len(idx)) < cfg.mirror_p))
             t_logits = None
             if teacher is not None:
                 with torch.no_grad():
