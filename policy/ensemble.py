@@ -1,4 +1,4 @@
-"""A logit-free ensemble of raster ``ParkingModel`` members that decodes one shared token sequence.
+"""An ensemble of raster ``ParkingModel`` members that decodes one shared token sequence.
 
 ``EnsemblePredictor(models).predict(data)`` is ``FastPredictor.predict`` for several members with
 the same configuration: every member encodes the same input, and at each of the three decoded
