@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from policy.config import LR_SCHEDULES
 from policy.dagger import ATTEMPTS
 from policy.data import EXPERTS
 from pss_spec.clitools import (
@@ -269,7 +270,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="also write the weights every N steps to OUT/snapshots/ (closed-loop selection)")
     t.add_argument("--warmup-steps", type=int, default=0, metavar="N",
                    help="linear learning-rate warm-up over the first N steps (fine-tuning from --init)")
-    t.add_argument("--lr-schedule", choices=("epoch", "step"), default="epoch",
+    t.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="epoch",
                    help="epoch: cosine with T_max = epochs, stepped per epoch (reference; one epoch = constant "
                         "rate); step: cosine to 0 over the run's optimiser steps")
     t.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")

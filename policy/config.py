@@ -11,7 +11,12 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-__all__ = ["CONFIGS", "ModelConfig"]
+__all__ = ["CONFIGS", "LR_SCHEDULES", "ModelConfig"]
+
+
+#: pss-policy train --lr-schedule (policy.train.TrainConfig.lr_schedule); here, not in policy.train,
+#: so the CLI takes its choices from it without importing torch
+LR_SCHEDULES = ("epoch", "step")
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from policy.augment import mirror_batch
-from policy.config import CONFIGS
+from policy.config import CONFIGS, LR_SCHEDULES
 from policy.data import DAGGER_EPISODE_BASE, Dataset, load_split
 from policy.model import ParkingModel
 from policy.tokenizer import PAD
@@ -93,8 +93,6 @@ class TrainConfig:
     # tokens s -> 200 - s); not in the reference recipe. 0: off (and no random draw).
     mirror_p: float = 0.0
 
-
-LR_SCHEDULES = ("epoch", "step")
 
 
 def cosine_factor(step: int, total_steps: int) -> float:
