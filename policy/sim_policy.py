@@ -58,7 +58,8 @@ class TransformerPolicy:
         tests, logits to float32 rounding); False: the training module's own ``predict``.
         ``members``: more models of the same configuration; the policy then decides with
         ``policy.ensemble.EnsemblePredictor`` of ``model`` and them (the argmax of their mean token
-        distribution, the target tracked on their mean segmentation)."""
+        distribution, the target tracked on their mean segmentation; every member a ``FastPredictor``,
+        whatever ``fast``)."""
         if target not in TARGET_MODES:
             raise ValueError(f"target must be one of {', '.join(TARGET_MODES)}, not {target!r}")
         self.target = target

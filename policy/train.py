@@ -94,7 +94,6 @@ class TrainConfig:
     mirror_p: float = 0.0
 
 
-
 def cosine_factor(step: int, total_steps: int) -> float:
     """Learning-rate factor of the optimiser update number ``step`` (1-based) of ``total_steps``
     under per-step cosine annealing to 0: 1 at the first update, (1 + cos(pi (step - 1) / total)) / 2
