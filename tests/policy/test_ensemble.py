@@ -14,14 +14,7 @@ from policy.ensemble import EnsemblePredictor  # noqa: E402
 from policy.inference import FastPredictor  # noqa: E402
 from policy.model import ParkingModel  # noqa: E402
 from policy.tokenizer import BOS, FRAME_TOKENS  # noqa: E402
-
-
-def _batch(b: int, seed: int) -> dict[str, torch.Tensor]:
-    g = torch.Generator().manual_seed(seed)
-    return {"raster": (torch.rand(b, 2, 64, 64, generator=g) < 0.2).float(),
-            "target_point": torch.randn(b, 3, generator=g) * 4,
-            "ego_motion": torch.randn(b, 1, 3, generator=g) * torch.tensor([5.0, 1.0, 1.0]),
-            "target_noise": torch.randint(-4, 5, (b, 2), generator=g)}
+from tests.policy.inputs import raster_batch  # noqa: E402
 
 
 def _model(seed: int) -> ParkingModel:
@@ -32,7 +25,7 @@ def _model(seed: int) -> ParkingModel:
 
 
 def test_one_member_is_its_fast_predictor() -> None:
-    m, data = _model(1), _batch(12, 0)
+    m, data = _model(1), raster_batch(12, 0)
     seq, seg = EnsemblePredictor([m]).predict(data)
     ref_seq, ref_seg = FastPredictor(m).predict(data)
     assert torch.equal(seq, ref_seq)
@@ -43,7 +36,7 @@ def test_one_member_is_its_fast_predictor() -> None:
 
 def test_tokens_are_the_argmax_of_the_members_mean_probability() -> None:
     """Checked against the training modules' own decoder, run on the ensemble's sequence."""
-    members, data = [_model(1), _model(2), _model(3)], _batch(16, 4)
+    members, data = [_model(1), _model(2), _model(3)], raster_batch(16, 4)
     seq, seg = EnsemblePredictor(members).predict(data)
     assert seq.shape == (16, 1 + FRAME_TOKENS) and bool((seq[:, 0] == BOS).all())
     fuses = [m.encode(data)[0] for m in members]

@@ -19,14 +19,7 @@ from sim.judge import JudgeConfig  # noqa: E402
 from sim.protocol import protocol  # noqa: E402
 from sim.runner import SimConfig, run_batch  # noqa: E402
 from sim.world import load_lot  # noqa: E402
-
-
-def _batch(b: int, seed: int) -> dict[str, torch.Tensor]:
-    g = torch.Generator().manual_seed(seed)
-    return {"raster": (torch.rand(b, 2, 64, 64, generator=g) < 0.2).float(),
-            "target_point": torch.randn(b, 3, generator=g) * 4,
-            "ego_motion": torch.randn(b, 1, 3, generator=g) * torch.tensor([5.0, 1.0, 1.0]),
-            "target_noise": torch.randint(-4, 5, (b, 2), generator=g)}
+from tests.policy.inputs import raster_batch  # noqa: E402
 
 
 def _randomised_model() -> ParkingModel:
@@ -63,7 +56,7 @@ def test_tokens_equal_and_logits_agree(which: str) -> None:
     model = load_model() if which == "shipped" else _randomised_model()
     fast = FastPredictor(model)
     for b, seed in ((1, 0), (37, 1), (128, 2)):
-        data = _batch(b, seed)
+        data = raster_batch(b, seed)
         seq, seg = model.predict(data)
         fseq, fseg = fast.predict(data)
         assert torch.equal(seq, fseq)
@@ -77,7 +70,7 @@ def test_cached_decoder_masks_a_decoded_pad_as_the_released_loop() -> None:
     from policy.tokenizer import PAD
 
     model = _randomised_model()
-    data = _batch(256, 4)
+    data = raster_batch(256, 4)
     out_layer = model.control_predict.output
     base = out_layer.bias[PAD].item()
     for extra in np.linspace(0.0, 12.0, 49):
