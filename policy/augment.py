@@ -30,7 +30,7 @@ def mirror_batch(batch: dict[str, torch.Tensor], which: torch.Tensor) -> dict[st
     if not bool(which.any()):
         return batch
     out = dict(batch)
-    m = which
+    m = which  # (B,) bool
 
     def flip_last(t: torch.Tensor) -> torch.Tensor:
         t = t.clone()
@@ -50,7 +50,7 @@ def mirror_batch(batch: dict[str, torch.Tensor], which: torch.Tensor) -> dict[st
         nz[m, 1] = -nz[m, 1]
         out["target_noise"] = nz
     gt = batch["gt_control"].clone()  # (B, 15): BOS, (a, s, r) x 4, EOS, PAD
-    steer = 1 + FRAME_TOKENS * torch.arange(FUTURE_FRAMES) + 1  # positions 2, 5, 8, 11
+    steer = torch.arange(2, 1 + FRAME_TOKENS * FUTURE_FRAMES, FRAME_TOKENS)  # positions 2, 5, 8, 11
     assert bool((gt[:, 0] == BOS).all()), "gt_control must start with BOS"
     rows = m.nonzero()[:, 0]
     gt[rows[:, None], steer[None, :]] = STEER_MIRROR - gt[rows[:, None], steer[None, :]]

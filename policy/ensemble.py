@@ -16,9 +16,9 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-from policy.inference import FastPredictor
+from policy.inference import FastPredictor, greedy_decode
 from policy.model import ParkingModel
-from policy.tokenizer import BOS, FRAME_TOKENS
+from policy.tokenizer import FRAME_TOKENS
 
 __all__ = ["EnsemblePredictor"]
 
@@ -43,16 +43,7 @@ class EnsemblePredictor(nn.Module):
                 ) -> tuple[torch.Tensor, torch.Tensor]:
         """Tokens (B, 1 + steps) = [BOS, a, s, r] and segmentation log-probabilities (B, C, H, W)."""
         fuses = [m.encode(data) for m in self.members]
-        gens = [m.decoder.steps(f, steps) for m, f in zip(self.members, fuses, strict=True)]
-        logits = [next(g) for g in gens]
-        seq = torch.full((fuses[0].shape[0], 1), BOS, dtype=torch.long)
-        for step in range(steps):
-            prob = torch.stack([lg.softmax(dim=-1) for lg in logits]).mean(dim=0)
-            nxt = prob.argmax(dim=-1, keepdim=True)
-            seq = torch.cat([seq, nxt], dim=1)
-            if step + 1 < steps:
-                logits = [g.send(nxt) for g in gens]
-        for g in gens:
-            g.close()
+        seq = greedy_decode([m.decoder.steps(f, steps) for m, f in zip(self.members, fuses, strict=True)],
+                            fuses[0].shape[0], steps)
         seg = torch.stack([m.segmentation(f).softmax(dim=1) for m, f in zip(self.members, fuses, strict=True)])
         return seq, seg.mean(dim=0).clamp_min(1e-30).log()

@@ -42,7 +42,7 @@ from policy.resnet import BasicBlock, ResNetBevEncoder
 from policy.target import target_channel
 from policy.tokenizer import BOS, FRAME_TOKENS, PAD
 
-__all__ = ["FastPredictor"]
+__all__ = ["FastPredictor", "greedy_decode"]
 
 _CL = torch.channels_last
 
@@ -313,17 +313,27 @@ class _CachedDecoder(nn.Module):
                 pad_mask = torch.zeros(seq.shape, dtype=x.dtype).masked_fill(seq == PAD, float("-inf"))[:, None, None]
 
     def forward(self, memory: torch.Tensor, steps: int) -> torch.Tensor:
-        seq = torch.full((memory.shape[0], 1), BOS, dtype=torch.long)
-        gen = self.steps(memory, steps)
-        logits = next(gen)
-        while True:
-            # softmax before argmax as the released loop: ties after rounding resolve the same way
-            nxt = logits.softmax(dim=-1).argmax(dim=-1, keepdim=True)
-            seq = torch.cat([seq, nxt], dim=1)
-            try:
-                logits = gen.send(nxt)
-            except StopIteration:
-                return seq
+        return greedy_decode([self.steps(memory, steps)], memory.shape[0], steps)
+
+
+def greedy_decode(decoders: list[Generator[torch.Tensor, torch.Tensor, None]], batch: int, steps: int
+                  ) -> torch.Tensor:
+    """[BOS, t1, ..., t_steps] (B, 1 + steps) decoded greedily by one or more step generators
+    (``_CachedDecoder.steps``) sharing one sequence: each token is the argmax of the decoders'
+    mean probability (one decoder: its softmax, before the argmax as the released loop, so ties
+    after rounding resolve the same way), fed back to every decoder."""
+    seq = torch.full((batch, 1), BOS, dtype=torch.long)
+    logits = [next(g) for g in decoders]
+    for step in range(steps):
+        prob = (logits[0].softmax(dim=-1) if len(logits) == 1
+                else torch.stack([lg.softmax(dim=-1) for lg in logits]).mean(dim=0))
+        nxt = prob.argmax(dim=-1, keepdim=True)
+        seq = torch.cat([seq, nxt], dim=1)
+        if step + 1 < steps:
+            logits = [g.send(nxt) for g in decoders]
+    for g in decoders:
+        g.close()
+    return seq
 
 
 class FastPredictor(nn.Module):
